@@ -1,0 +1,158 @@
+"""The Finken airframe: command (pitch, roll, yaw, throttle) → rotor thrusts → body wrench.
+
+This is the original finken model's own on-board script, vectorized over all finkens:
+once per control step it compares the commanded attitude with the measured one, runs
+three PID loops (errors in radians, gains *not* scaled by the step length, exactly as
+the V-REP script did) and mixes the corrections into four rotor outputs
+
+    u_i = base · (1 + s_yaw,i·yawCorr + s_roll,i·rollCorr + s_pitch,i·pitchCorr),
+    base = 5.8565 · throttle / 100.
+
+Each rotor pushes ``thrust_per_unit · u_i`` along the body's +z axis at its centre and
+twists the body by ``±torque_per_unit · u_i`` about +z (alternating spin directions).
+Frames and signs are those of :mod:`finken.frames`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .frames import wrap_degrees
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    p: float
+    i: float
+    d: float
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """Physical facts of one finken (DESIGN.md's table) and its on-board loop."""
+
+    body_mass: float = 0.08
+    rotor_mass: float = 0.0512
+    #: Rotor centres in the body frame (front-left, front-right, back-right, back-left).
+    rotor_offset: float = 0.074
+    #: Radius of the collision sphere that encloses rotors and propellers (m); the
+    #: other finkens' sensors see this sphere.
+    collision_radius: float = 0.13
+    #: Side length and height of the central body box, for its inertia (m).
+    body_size: tuple[float, float] = (0.06, 0.03)
+    #: Radius of a rotor (motor and propeller disc) for its inertia (m).
+    rotor_radius: float = 0.025
+    base_per_throttle: float = 5.8565 / 100.0
+    #: Reaction torque per unit of mixer output (N·m).
+    torque_per_unit: float = 0.002
+    pitch_pid: PIDGains = field(default_factory=lambda: PIDGains(0.2, 0.01, 1.5))
+    roll_pid: PIDGains = field(default_factory=lambda: PIDGains(0.2, 0.01, 1.5))
+    yaw_pid: PIDGains = field(default_factory=lambda: PIDGains(0.1, 0.001, 1.9))
+
+    @property
+    def mass(self) -> float:
+        return self.body_mass + 4 * self.rotor_mass
+
+    @property
+    def thrust_per_unit(self) -> float:
+        """Thrust per unit of mixer output (N), ≈ 0.2385: throttle 50 hovers exactly.
+
+        DESIGN.md gives "about 0.239"; we pick the value that makes the original
+        hover throttle of 50 % carry the finken's weight, so a level finken at
+        throttle 50 neither climbs nor sinks.
+        """
+        return self.mass * GRAVITY / (4 * self.base_per_throttle * 50.0)
+
+    @property
+    def hover_throttle(self) -> float:
+        return 50.0
+
+    @property
+    def rotor_positions(self) -> np.ndarray:
+        o = self.rotor_offset
+        return np.array([[-o, -o, 0.0], [-o, o, 0.0], [o, o, 0.0], [o, -o, 0.0]])
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """Principal moments (kg·m²) of the body box plus four rotor discs."""
+        side, height = self.body_size
+        box_xy = self.body_mass * (side**2 + height**2) / 12
+        box_z = self.body_mass * (2 * side**2) / 12
+        disc_xy = self.rotor_mass * self.rotor_radius**2 / 4
+        disc_z = self.rotor_mass * self.rotor_radius**2 / 2
+        o2 = self.rotor_offset**2
+        ixx = box_xy + 4 * (disc_xy + self.rotor_mass * o2)
+        izz = box_z + 4 * (disc_z + self.rotor_mass * 2 * o2)
+        return np.array([ixx, ixx, izz])
+
+
+#: Mixer signs per rotor (front-left, front-right, back-right, back-left).
+#: +pitch (nose up) needs a torque about +y: the front rotors push harder.
+#: +roll (right side down) needs a torque about −x: the left rotors push harder.
+#: +yaw (counter-clockwise) needs a torque about +z: the rotors whose reaction torque
+#: is +z push harder; diagonal rotors spin the same way.
+PITCH_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])
+ROLL_SIGNS = np.array([1.0, -1.0, -1.0, 1.0])
+SPIN_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
+
+
+class AttitudeController:
+    """The on-board attitude loop and mixer for ``capacity`` finkens at once.
+
+    State (integral, previous error) is kept per slot; :meth:`reset` clears slots
+    when a finken is added or removed.
+    """
+
+    def __init__(self, airframe: Airframe, capacity: int = 0) -> None:
+        self.airframe = airframe
+        gains = [airframe.pitch_pid, airframe.roll_pid, airframe.yaw_pid]
+        self._kp = np.array([g.p for g in gains])
+        self._ki = np.array([g.i for g in gains])
+        self._kd = np.array([g.d for g in gains])
+        self.integral = np.zeros((capacity, 3))
+        self.previous = np.zeros((capacity, 3))
+
+    def resize(self, capacity: int) -> None:
+        """Grow the per-slot state, keeping existing slots exactly."""
+        extra = capacity - len(self.integral)
+        if extra > 0:
+            self.integral = np.vstack([self.integral, np.zeros((extra, 3))])
+            self.previous = np.vstack([self.previous, np.zeros((extra, 3))])
+
+    def reset(self, slots) -> None:
+        self.integral[slots] = 0.0
+        self.previous[slots] = 0.0
+
+    def rotor_outputs(self, commands: np.ndarray, attitude: np.ndarray) -> np.ndarray:
+        """Mixer outputs u (n, 4) ≥ 0 for commands (n, 4) and measured attitude (n, 3).
+
+        ``commands`` columns are pitch, roll, yaw (degrees) and throttle (percent);
+        ``attitude`` columns are the measured pitch, roll, yaw (degrees).
+        """
+        error = np.radians(wrap_degrees(commands[:, :3] - attitude))
+        self.integral += error
+        correction = self._kp * error + self._ki * self.integral + self._kd * (error - self.previous)
+        self.previous = error
+        base = self.airframe.base_per_throttle * np.clip(commands[:, 3], 0.0, 100.0)
+        mix = (
+            1.0
+            + correction[:, 0:1] * PITCH_SIGNS
+            + correction[:, 1:2] * ROLL_SIGNS
+            + correction[:, 2:3] * SPIN_SIGNS
+        )
+        return np.maximum(base[:, None] * mix, 0.0)
+
+    def body_wrench(self, outputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Total thrust (n,) along body +z and body-frame torque (n, 3) from outputs."""
+        a = self.airframe
+        thrust = a.thrust_per_unit * outputs
+        r = a.rotor_positions
+        torque = np.stack(
+            [thrust @ r[:, 1], -(thrust @ r[:, 0]), a.torque_per_unit * (outputs @ SPIN_SIGNS)],
+            axis=-1,
+        )
+        return thrust.sum(axis=1), torque

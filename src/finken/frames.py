@@ -1,0 +1,92 @@
+"""Frames and sign conventions, written down once.
+
+World frame
+    Right-handed, z up, origin at the centre of the floor. The floor is the plane
+    z = 0; the room's walls are parallel to the x and y axes.
+
+Finken (body) frame, the spec's "relative" frame
+    Origin at the finken's centre of mass; **front is −x, back is +x, left is −y,
+    right is +y, up is +z** (right-handed). The side sensors look along −x (front),
+    +x (back), −y (left) and +y (right); the bottom sensor looks along −z.
+
+Orientation (degrees at every public interface, as in the spec)
+    ``R = Rz(yaw) · Ry(pitch) · Rx(−roll)`` maps body to world coordinates.
+
+    * yaw   — heading, counter-clockwise seen from above; yaw = 0 puts the body axes
+      on the world axes (front toward world −x).
+    * pitch — nose (front) up is positive. Thrust then leans toward the back, so a
+      positive pitch accelerates the finken toward **+x of its own frame** (back).
+    * roll  — right side down is positive, so a positive roll accelerates the finken
+      toward **+y of its own frame** (right).
+
+    These are exactly the directions the spec's behaviour assumes: an error in x
+    (target behind, +x) is answered by a positive pitch, an error in y (target to
+    the right, +y) by a positive roll.
+
+Quaternions follow MuJoCo: (w, x, y, z), body to world.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Unit axes of the four side sensors and the bottom sensor in the body frame.
+SENSOR_NAMES = ("front", "back", "left", "right", "bottom")
+SENSOR_AXES_BODY = np.array(
+    [
+        [-1.0, 0.0, 0.0],  # front
+        [1.0, 0.0, 0.0],  # back
+        [0.0, -1.0, 0.0],  # left
+        [0.0, 1.0, 0.0],  # right
+        [0.0, 0.0, -1.0],  # bottom
+    ]
+)
+
+
+def quat_from_euler(pitch_deg, roll_deg, yaw_deg) -> np.ndarray:
+    """Quaternions (..., 4) for spec angles in degrees: q = qz(yaw)·qy(pitch)·qx(−roll)."""
+    p = np.radians(np.asarray(pitch_deg, dtype=float)) / 2
+    r = -np.radians(np.asarray(roll_deg, dtype=float)) / 2
+    y = np.radians(np.asarray(yaw_deg, dtype=float)) / 2
+    cp, sp, cr, sr, cy, sy = np.cos(p), np.sin(p), np.cos(r), np.sin(r), np.cos(y), np.sin(y)
+    return np.stack(
+        [
+            cy * cp * cr + sy * sp * sr,
+            cy * cp * sr - sy * sp * cr,
+            cy * sp * cr + sy * cp * sr,
+            sy * cp * cr - cy * sp * sr,
+        ],
+        axis=-1,
+    )
+
+
+def rotation_from_quat(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3), body to world, from (..., 4) unit quaternions."""
+    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def euler_from_rotation(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Spec angles (pitch, roll, yaw) in degrees from rotation matrices (..., 3, 3)."""
+    pitch = np.arcsin(np.clip(-R[..., 2, 0], -1.0, 1.0))
+    roll = -np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    return np.degrees(pitch), np.degrees(roll), np.degrees(yaw)
+
+
+def body_up_from_quat(q: np.ndarray) -> np.ndarray:
+    """The body's +z axis in world coordinates (..., 3): the direction of thrust."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+
+
+def wrap_degrees(angle):
+    """Wrap angles to [−180, 180)."""
+    return (np.asarray(angle) + 180.0) % 360.0 - 180.0
