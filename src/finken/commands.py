@@ -2,4 +2,8 @@
 
 from __future__ import annotations
 
-REGISTRY: list = []
+from .bench.command import register as register_bench
+from .landscape.command import register as register_landscape
+from .run_command import register as register_run
+
+REGISTRY: list = [register_run, register_bench, register_landscape]

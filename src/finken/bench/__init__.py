@@ -1,0 +1,1 @@
+"""Benchmarks: ``finken bench NAME`` measures and prints JSON."""

@@ -1,0 +1,50 @@
+"""``finken bench NAME``: run a benchmark and print its JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..errors import FinkenError
+
+
+def _counts(text: str) -> tuple[int, ...]:
+    try:
+        counts = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--finkens {text!r}: expected comma-separated integers") from None
+    if not counts or min(counts) < 1:
+        raise argparse.ArgumentTypeError(f"--finkens {text!r}: counts must be at least 1")
+    return counts
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("bench", help="measure performance and print JSON")
+    parser.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
+    parser.add_argument("--finkens", type=_counts, default=None, help="finken counts, e.g. 4,100,1000")
+    parser.add_argument("--quick", action="store_true", help="shorter measurements (noisier)")
+    parser.set_defaults(func=run_benchmark)
+
+
+def _core(args) -> dict:
+    from . import core
+
+    return core.run(args.finkens or (4, 100, 1000), quick=args.quick)
+
+
+def _peers(args) -> dict:
+    from . import peers
+
+    return peers.run(args.finkens or (1, 10, 100), quick=args.quick)
+
+
+BENCHMARKS = {"core": _core, "peers": _peers}
+
+
+def run_benchmark(args) -> int:
+    try:
+        result = BENCHMARKS[args.name](args)
+    except ImportError as error:
+        raise FinkenError(f"benchmark {args.name!r} needs an optional package: {error}") from None
+    print(json.dumps(result, indent=2))
+    return 0

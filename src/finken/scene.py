@@ -1,0 +1,186 @@
+"""What is simulated: the room (walls, floor) and where the finkens start.
+
+The default ``Scene()`` is the original swarm room: walls centred at x = ±7.45 m and
+y = ±7.375 m, 0.1 m thick, 2.4 m high, on a 15 m × 15 m floor, with no finkens.
+``room_size`` is the distance between opposite walls' centre planes, so the default
+is (14.9, 14.75). A scene is plain data; it loads from TOML:
+
+    room_size = [14.9, 14.75]   # metres, between wall centre planes
+    wall_height = 2.4
+    wall_thickness = 0.1
+    floor_size = [15.0, 15.0]   # optional; default: the walls' outer extent, at least 15 × 15
+
+    [[finkens]]
+    position = [0.0, 0.0, 2.4]
+    yaw = 0.0                   # degrees, optional
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import FinkenError
+
+ORIGINAL_ROOM_SIZE = (14.9, 14.75)
+ORIGINAL_FLOOR_SIZE = (15.0, 15.0)
+
+
+@dataclass(frozen=True)
+class FinkenPlacement:
+    position: tuple[float, float, float]
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scene:
+    room_size: tuple[float, float] = ORIGINAL_ROOM_SIZE
+    wall_height: float = 2.4
+    wall_thickness: float = 0.1
+    floor_size: tuple[float, float] | None = None
+    finkens: tuple[FinkenPlacement, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "room_size", _pair("room_size", self.room_size))
+        object.__setattr__(self, "wall_height", _positive("wall_height", self.wall_height))
+        object.__setattr__(self, "wall_thickness", _positive("wall_thickness", self.wall_thickness))
+        if self.floor_size is None:
+            outer = self.room_size[0] + self.wall_thickness, self.room_size[1] + self.wall_thickness
+            object.__setattr__(
+                self, "floor_size", (max(outer[0], ORIGINAL_FLOOR_SIZE[0]), max(outer[1], ORIGINAL_FLOOR_SIZE[1]))
+            )
+        else:
+            object.__setattr__(self, "floor_size", _pair("floor_size", self.floor_size))
+        placements = tuple(
+            p if isinstance(p, FinkenPlacement) else _placement(f"finkens[{k}]", p)
+            for k, p in enumerate(self.finkens)
+        )
+        object.__setattr__(self, "finkens", placements)
+
+    @classmethod
+    def for_finkens(cls, count: int, area_per_finken: float = 4.0, **kwargs: Any) -> "Scene":
+        """The original room, grown (square) when needed to give each finken its area."""
+        side = math.sqrt(count * area_per_finken)
+        if side <= min(ORIGINAL_ROOM_SIZE):
+            return cls(**kwargs)
+        return cls(room_size=(side, side), **kwargs)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Scene":
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise FinkenError(f"scene file {path} does not exist") from None
+        except OSError as error:
+            raise FinkenError(f"cannot read scene file {path}: {error.strerror}") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+            raise FinkenError(f"scene file {path} is not valid TOML: {error}") from None
+        try:
+            return cls.from_dict(data)
+        except FinkenError as error:
+            raise FinkenError(f"{path}: {error}") from None
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Scene":
+        known = {"room_size", "wall_height", "wall_thickness", "floor_size", "finkens"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise FinkenError(f"unknown scene key {unknown[0]!r} (known keys: {', '.join(sorted(known))})")
+        finkens = data.get("finkens", [])
+        if not isinstance(finkens, list):
+            raise FinkenError("scene key 'finkens' must be an array of tables")
+        kwargs = {k: data[k] for k in known - {"finkens"} if k in data}
+        return cls(**kwargs, finkens=tuple(_placement(f"finkens[{k}]", p) for k, p in enumerate(finkens)))
+
+    # ----------------------------------------------------------------- geometry
+    @property
+    def half_extent(self) -> np.ndarray:
+        """Half the distance between opposite wall centre planes (x, y)."""
+        return np.array(self.room_size) / 2
+
+    @property
+    def inner_half_extent(self) -> np.ndarray:
+        """Where the walls' inner faces are (x, y): the free room is |x|, |y| below this."""
+        return self.half_extent - self.wall_thickness / 2
+
+    def wall_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned wall boxes as (lo, hi), each (4, 3): −x, +x, −y, +y walls.
+
+        The x-walls run the full outer length so the corners are closed.
+        """
+        hx, hy = self.half_extent
+        t = self.wall_thickness / 2
+        top = self.wall_height
+        lo = np.array(
+            [[-hx - t, -hy - t, 0.0], [hx - t, -hy - t, 0.0], [-hx + t, -hy - t, 0.0], [-hx + t, hy - t, 0.0]]
+        )
+        hi = np.array([[-hx + t, hy + t, top], [hx + t, hy + t, top], [hx - t, -hy + t, top], [hx - t, hy + t, top]])
+        return lo, hi
+
+    def check_position(self, position: Any, radius: float, what: str = "finken") -> np.ndarray:
+        """The position as a float array, or a FinkenError if it is not inside the room.
+
+        Inside means: finite, at least ``radius`` above the floor, and at least
+        ``radius`` from every wall's inner face.
+        """
+        p = _vector(what + " position", position, 3)
+        limit = self.inner_half_extent - radius
+        if abs(p[0]) > limit[0] or abs(p[1]) > limit[1]:
+            raise FinkenError(
+                f"{what} position {tuple(p.tolist())} is outside the room or inside a wall: "
+                f"|x| must be ≤ {limit[0]:.3f} and |y| ≤ {limit[1]:.3f} m"
+            )
+        if p[2] < radius:
+            raise FinkenError(f"{what} position {tuple(p.tolist())} is below the floor: z must be ≥ {radius} m")
+        return p
+
+
+def _finite(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise FinkenError(f"{key} = {value!r} must be a number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise FinkenError(f"{key} = {value!r} must be finite")
+    return value
+
+
+def _positive(key: str, value: Any) -> float:
+    value = _finite(key, value)
+    if value <= 0:
+        raise FinkenError(f"{key} = {value!r} must be positive")
+    return value
+
+
+def _vector(key: str, value: Any, length: int) -> np.ndarray:
+    try:
+        items = list(value)
+    except TypeError:
+        raise FinkenError(f"{key} = {value!r} must be a list of {length} numbers") from None
+    if len(items) != length:
+        raise FinkenError(f"{key} = {value!r} must have {length} numbers")
+    return np.array([_finite(key, v) for v in items])
+
+
+def _pair(key: str, value: Any) -> tuple[float, float]:
+    x, y = _vector(key, value, 2)
+    if x <= 0 or y <= 0:
+        raise FinkenError(f"{key} = {tuple(value)!r} must be positive")
+    return float(x), float(y)
+
+
+def _placement(key: str, data: Any) -> FinkenPlacement:
+    if not isinstance(data, dict):
+        raise FinkenError(f"{key} must be a table with 'position' (and optional 'yaw')")
+    unknown = sorted(set(data) - {"position", "yaw"})
+    if unknown:
+        raise FinkenError(f"unknown key {key}.{unknown[0]} (known: position, yaw)")
+    if "position" not in data:
+        raise FinkenError(f"{key} needs a 'position' = [x, y, z]")
+    position = tuple(float(v) for v in _vector(f"{key}.position", data["position"], 3))
+    return FinkenPlacement(position, _finite(f"{key}.yaw", data.get("yaw", 0.0)))

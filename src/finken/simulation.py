@@ -1,0 +1,312 @@
+"""The simulation loop: physics → sensors → behaviour → airframe → physics.
+
+A :class:`Simulation` owns the MuJoCo world, the on-board attitude loops, the
+sensors and one seeded random generator. Finkens are known to the user by an *id*
+(0, 1, 2, … in order of creation, never reused); every array the simulation returns
+has one row per finken, in increasing id order (``sim.ids``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .airframe import Airframe, AttitudeController
+from .errors import FinkenError
+from .frames import SENSOR_NAMES, euler_from_rotation, quat_from_euler, rotation_from_quat
+from .physics import PhysicsWorld
+from .scene import Scene
+from .sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_NONE, HIT_WALL, ProximitySensors
+
+#: The original placement rule: integer x, y in [−4, 4], ≥ 0.4 m from every finken, z = 2.5 m.
+PLACEMENT_RANGE = 4
+PLACEMENT_CLEARANCE = 0.4
+PLACEMENT_HEIGHT = 2.5
+HIT_NAMES = {HIT_NONE: None, HIT_FLOOR: "floor", HIT_WALL: "wall", HIT_FINKEN: "finken"}
+
+#: A controller is called once per control step before the airframe acts.
+Controller = Callable[["Simulation"], None]
+
+
+@dataclass(frozen=True)
+class State:
+    """Physics state of all finkens, one row per finken (see ``ids``)."""
+
+    ids: np.ndarray
+    positions: np.ndarray  # (n, 3) world, m
+    velocities: np.ndarray  # (n, 3) world, m/s
+    angular_velocities: np.ndarray  # (n, 3) body frame, rad/s
+    quaternions: np.ndarray  # (n, 4) body → world, (w, x, y, z)
+    pitch: np.ndarray  # (n,) degrees, spec convention (finken.frames)
+    roll: np.ndarray
+    yaw: np.ndarray
+
+    @property
+    def orientation(self) -> np.ndarray:
+        """(n, 3): pitch, roll, yaw in degrees."""
+        return np.stack([self.pitch, self.roll, self.yaw], axis=-1)
+
+
+@dataclass(frozen=True)
+class FinkenReadings:
+    """One finken's readings; None where nothing was detected (as in the spec)."""
+
+    front: float | None
+    back: float | None
+    left: float | None
+    right: float | None
+    bottom: float | None
+
+
+@dataclass(frozen=True)
+class Readings:
+    """All sensor readings: (n, 5) distances (NaN: nothing detected) and ground truth."""
+
+    ids: np.ndarray
+    distances: np.ndarray  # columns front, back, left, right, bottom
+    kind: np.ndarray  # HIT_* codes
+    hit_id: np.ndarray  # the other finken's id, the wall's index, or −1
+
+    front = property(lambda self: self.distances[:, 0])
+    back = property(lambda self: self.distances[:, 1])
+    left = property(lambda self: self.distances[:, 2])
+    right = property(lambda self: self.distances[:, 3])
+    bottom = property(lambda self: self.distances[:, 4])
+
+    def row(self, finken_id: int) -> int:
+        rows = np.flatnonzero(self.ids == finken_id)
+        if len(rows) == 0:
+            raise FinkenError(f"there is no finken with id {finken_id}")
+        return int(rows[0])
+
+    def of(self, finken_id: int) -> FinkenReadings:
+        d = self.distances[self.row(finken_id)]
+        return FinkenReadings(*(None if np.isnan(v) else float(v) for v in d))
+
+    def hits_of(self, finken_id: int) -> dict[str, tuple[str, int] | None]:
+        """What each sensor of one finken hit: (kind name, id or wall index) or None."""
+        r = self.row(finken_id)
+        return {
+            name: None if self.kind[r, k] == HIT_NONE else (HIT_NAMES[int(self.kind[r, k])], int(self.hit_id[r, k]))
+            for k, name in enumerate(SENSOR_NAMES)
+        }
+
+
+class Simulation:
+    """A scene of finkens, stepped in control steps of ``control_dt`` seconds.
+
+    Each control step runs the controller (if any), the on-board attitude loop and
+    mixer, then ``control_dt / physics_dt`` MuJoCo substeps.
+    """
+
+    def __init__(
+        self,
+        scene: Scene | None = None,
+        seed: int = 0,
+        *,
+        control_dt: float = 0.05,
+        physics_dt: float = 0.005,
+        airframe: Airframe | None = None,
+        controller: Controller | None = None,
+    ) -> None:
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise FinkenError(f"seed = {seed!r} must be an integer")
+        for key, value in (("control_dt", control_dt), ("physics_dt", physics_dt)):
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise FinkenError(f"{key} = {value!r} must be a positive number of seconds")
+        substeps = control_dt / physics_dt
+        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
+            raise FinkenError(
+                f"control_dt = {control_dt} must be a whole multiple of physics_dt = {physics_dt}"
+            )
+        self.scene = scene if scene is not None else Scene()
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.control_dt = float(control_dt)
+        self.substeps = int(round(substeps))
+        self.airframe = airframe or Airframe()
+        self.controller = controller
+        self.steps = 0
+        self.world = PhysicsWorld(self.scene, self.airframe, physics_dt)
+        self.attitude = AttitudeController(self.airframe)
+        self.sensors = ProximitySensors(*self.scene.wall_boxes(), finken_radius=self.airframe.collision_radius)
+        self._commands = np.zeros((0, 4))  # per slot: pitch, roll, yaw, throttle
+        self._ids = np.zeros(0, dtype=np.int64)
+        self._slots = np.zeros(0, dtype=np.int64)
+        self._next_id = 0
+        self._readings: Readings | None = None
+        self._readings_step = -1
+        for placement in self.scene.finkens:
+            self.add_finken(placement.position, placement.yaw)
+
+    # ----------------------------------------------------------------- finkens
+    @property
+    def finken_count(self) -> int:
+        return len(self._ids)
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self._ids.copy()
+
+    @property
+    def time(self) -> float:
+        return self.world.time
+
+    def add_finken(self, position: Any = None, yaw: float = 0.0) -> int:
+        """Add a finken at rest and return its id; ``position=None`` uses the original rule."""
+        if position is None:
+            position = self.placement_position()
+        return int(self.add_finkens([position], [yaw])[0])
+
+    def add_finkens(self, positions: Any, yaws: Any = None) -> np.ndarray:
+        """Add several finkens at once (one model rebuild at most); returns their ids."""
+        radius = self.airframe.collision_radius
+        positions = [self.scene.check_position(p, radius) for p in positions]
+        count = len(positions)
+        yaws = np.zeros(count) if yaws is None else np.asarray(yaws, dtype=float).reshape(count)
+        if not np.all(np.isfinite(yaws)):
+            raise FinkenError(f"yaw = {yaws.tolist()} must be finite")
+        slots = self.world.free_slots(count)
+        self._grow_slot_state()
+        quats = quat_from_euler(np.zeros(count), np.zeros(count), yaws)
+        self.world.activate(slots, np.array(positions).reshape(count, 3), quats)
+        self.attitude.reset(slots)
+        self._commands[slots] = (0.0, 0.0, 0.0, 0.0)
+        self._commands[slots, 2] = yaws
+        ids = np.arange(self._next_id, self._next_id + count)
+        self._next_id += count
+        self._ids = np.concatenate([self._ids, ids])
+        self._slots = np.concatenate([self._slots, slots])
+        self._readings = None
+        return ids
+
+    def remove_finken(self, finken_id: int) -> None:
+        row = self._row(finken_id)
+        slot = self._slots[row]
+        self.world.park(np.array([slot]))
+        self.attitude.reset(slot)
+        self._commands[slot] = 0.0
+        self._ids = np.delete(self._ids, row)
+        self._slots = np.delete(self._slots, row)
+        self._readings = None
+
+    def name_of(self, finken_id: int) -> str:
+        """The original scene's name: SimFinken, then SimFinken#0, SimFinken#1, …"""
+        self._row(finken_id)
+        return "SimFinken" if finken_id == 0 else f"SimFinken#{finken_id - 1}"
+
+    def placement_position(self) -> tuple[float, float, float]:
+        """A position by the original rule, drawn from the simulation's generator.
+
+        Integer x, y in [−4, 4], at least 0.4 m from every finken, z = 2.5 m. Random
+        draws are tried first, as in the original; if they keep failing, one of the
+        free spots is chosen at random (same distribution, but it always ends).
+        """
+        positions = self.state.positions if self.finken_count else np.zeros((0, 3))
+        radius = self.airframe.collision_radius
+
+        def free(xy: np.ndarray) -> bool:
+            p = np.array([xy[0], xy[1], PLACEMENT_HEIGHT])
+            inside = np.all(np.abs(p[:2]) <= self.scene.inner_half_extent - radius)
+            far = len(positions) == 0 or np.min(np.linalg.norm(positions - p, axis=1)) >= PLACEMENT_CLEARANCE
+            return bool(inside and far)
+
+        for _ in range(100):
+            xy = self.rng.integers(-PLACEMENT_RANGE, PLACEMENT_RANGE + 1, size=2)
+            if free(xy):
+                return float(xy[0]), float(xy[1]), PLACEMENT_HEIGHT
+        grid = np.arange(-PLACEMENT_RANGE, PLACEMENT_RANGE + 1)
+        spots = [xy for xy in np.array(np.meshgrid(grid, grid)).reshape(2, -1).T if free(xy)]
+        if not spots:
+            raise FinkenError(
+                "no free spot for the original placement rule: every integer x, y in [-4, 4] is "
+                f"within {PLACEMENT_CLEARANCE} m of a finken or outside the room; give a position"
+            )
+        xy = spots[int(self.rng.integers(len(spots)))]
+        return float(xy[0]), float(xy[1]), PLACEMENT_HEIGHT
+
+    def _row(self, finken_id: int) -> int:
+        rows = np.flatnonzero(self._ids == finken_id)
+        if len(rows) == 0:
+            raise FinkenError(f"there is no finken with id {finken_id}")
+        return int(rows[0])
+
+    def _grow_slot_state(self) -> None:
+        capacity = self.world.capacity
+        extra = capacity - len(self._commands)
+        if extra > 0:
+            self._commands = np.vstack([self._commands, np.zeros((extra, 4))])
+            self.attitude.resize(capacity)
+
+    # ---------------------------------------------------------------- commands
+    def set_commands(self, pitch: Any = None, roll: Any = None, yaw: Any = None, throttle: Any = None) -> None:
+        """Set commands for all finkens: arrays (n,) in row order, or scalars.
+
+        Angles in degrees, throttle in percent (0–100); None leaves one unchanged.
+        """
+        for column, (name, value) in enumerate(
+            (("pitch", pitch), ("roll", roll), ("yaw", yaw), ("throttle", throttle))
+        ):
+            if value is None:
+                continue
+            value = np.asarray(value, dtype=float)
+            if value.ndim and value.shape != (self.finken_count,):
+                raise FinkenError(f"{name} has shape {value.shape}; expected a scalar or ({self.finken_count},)")
+            if not np.all(np.isfinite(value)):
+                raise FinkenError(f"{name} commands must be finite")
+            if name == "throttle" and (np.any(value < 0) or np.any(value > 100)):
+                raise FinkenError(f"throttle must be within 0–100 %, got {value.min()}–{value.max()}")
+            self._commands[self._slots, column] = value
+
+    @property
+    def commands(self) -> np.ndarray:
+        """(n, 4): pitch, roll, yaw (degrees), throttle (percent)."""
+        return self._commands[self._slots].copy()
+
+    # -------------------------------------------------------------------- loop
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` control steps."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise FinkenError(f"step count n = {n!r} must be a non-negative integer")
+        world = self.world
+        for _ in range(int(n)):
+            if self.controller is not None:
+                self.controller(self)
+            attitude = np.stack(euler_from_rotation(rotation_from_quat(world.qpos[:, 3:])), axis=-1)
+            outputs = self.attitude.rotor_outputs(self._commands, attitude)
+            thrust, torque = self.attitude.body_wrench(outputs)
+            active = world.active
+            world.thrust = np.where(active, thrust, world.parked_thrust)
+            world.torque = np.where(active[:, None], torque, 0.0)
+            world.step(self.substeps)
+            self.steps += 1
+
+    def sense(self) -> Readings:
+        """Sensor readings for the current physics state (computed once per step)."""
+        if self._readings is None or self._readings_step != self.steps:
+            slots = self._slots
+            quats = self.world.qpos[slots, 3:]
+            raw = self.sensors.sense(self.world.qpos[slots, :3], rotation_from_quat(quats))
+            hit_id = np.where(raw.kind == HIT_FINKEN, self._ids[np.maximum(raw.index, 0)], raw.index)
+            hit_id = np.where(raw.kind == HIT_NONE, -1, hit_id)
+            self._readings = Readings(self._ids.copy(), raw.distance, raw.kind, hit_id)
+            self._readings_step = self.steps
+        return self._readings
+
+    @property
+    def state(self) -> State:
+        slots = self._slots
+        qpos = self.world.qpos[slots]
+        qvel = self.world.qvel[slots]
+        pitch, roll, yaw = euler_from_rotation(rotation_from_quat(qpos[:, 3:]))
+        return State(self._ids.copy(), qpos[:, :3], qvel[:, :3], qvel[:, 3:], qpos[:, 3:], pitch, roll, yaw)
+
+    def contacts(self) -> np.ndarray:
+        """Current contacts involving finkens as (k, 2) ids; −1 stands for floor or wall."""
+        pairs = self.world.contact_pairs()
+        id_of_slot = np.full(self.world.capacity + 1, -1, dtype=np.int64)
+        id_of_slot[self._slots] = self._ids
+        return id_of_slot[pairs]
