@@ -49,6 +49,12 @@ class State:
         """(n, 3): pitch, roll, yaw in degrees."""
         return np.stack([self.pitch, self.roll, self.yaw], axis=-1)
 
+    def row(self, finken_id: int) -> int:
+        rows = np.flatnonzero(self.ids == finken_id)
+        if len(rows) == 0:
+            raise FinkenError(f"there is no finken with id {finken_id}")
+        return int(rows[0])
+
 
 @dataclass(frozen=True)
 class FinkenReadings:
@@ -137,8 +143,7 @@ class Simulation:
         self._ids = np.zeros(0, dtype=np.int64)
         self._slots = np.zeros(0, dtype=np.int64)
         self._next_id = 0
-        self._readings: Readings | None = None
-        self._readings_step = -1
+        self._cache: dict[str, Any] = {}  # state and readings of the current step
         for placement in self.scene.finkens:
             self.add_finken(placement.position, placement.yaw)
 
@@ -180,7 +185,7 @@ class Simulation:
         self._next_id += count
         self._ids = np.concatenate([self._ids, ids])
         self._slots = np.concatenate([self._slots, slots])
-        self._readings = None
+        self._cache.clear()
         return ids
 
     def remove_finken(self, finken_id: int) -> None:
@@ -191,7 +196,27 @@ class Simulation:
         self._commands[slot] = 0.0
         self._ids = np.delete(self._ids, row)
         self._slots = np.delete(self._slots, row)
-        self._readings = None
+        self._cache.clear()
+
+    def new_finken(self, suffix: str = "", config: Any = None):
+        """The spec's ``newFinken{suffix=…}``: the controller of finken ``SimFinken#<suffix>``.
+
+        Suffix "" is the first finken (``SimFinken``), "0" the second, and so on.
+        """
+        from .swarm.finken import Finken
+
+        suffix = str(suffix)
+        if suffix == "":
+            finken_id = 0
+        elif suffix.isdigit():
+            finken_id = int(suffix) + 1
+        else:
+            finken_id = -1
+        if finken_id < 0 or finken_id not in self._ids:
+            names = ", ".join(self.name_of(int(i)) for i in self._ids[:5])
+            raise FinkenError(f"there is no finken named {'SimFinken' + ('#' + suffix if suffix else '')!r} "
+                              f"(finkens: {names}{', …' if self.finken_count > 5 else ''})")
+        return Finken(self, finken_id, config)
 
     def name_of(self, finken_id: int) -> str:
         """The original scene's name: SimFinken, then SimFinken#0, SimFinken#1, …"""
@@ -261,6 +286,16 @@ class Simulation:
                 raise FinkenError(f"throttle must be within 0–100 %, got {value.min()}–{value.max()}")
             self._commands[self._slots, column] = value
 
+    def set_finken_commands(self, finken_id: int, **commands: float | None) -> None:
+        """Set one finken's commands (pitch, roll, yaw, throttle); None leaves one unchanged."""
+        slot = self._slots[self._row(finken_id)]
+        for column, name in enumerate(("pitch", "roll", "yaw", "throttle")):
+            value = commands.pop(name, None)
+            if value is not None:
+                self._commands[slot, column] = float(value)
+        if commands:
+            raise FinkenError(f"unknown command {next(iter(commands))!r}; expected pitch, roll, yaw, throttle")
+
     @property
     def commands(self) -> np.ndarray:
         """(n, 4): pitch, roll, yaw (degrees), throttle (percent)."""
@@ -283,26 +318,31 @@ class Simulation:
             world.torque = np.where(active[:, None], torque, 0.0)
             world.step(self.substeps)
             self.steps += 1
+            self._cache.clear()
 
     def sense(self) -> Readings:
         """Sensor readings for the current physics state (computed once per step)."""
-        if self._readings is None or self._readings_step != self.steps:
+        if "readings" not in self._cache:
             slots = self._slots
             quats = self.world.qpos[slots, 3:]
             raw = self.sensors.sense(self.world.qpos[slots, :3], rotation_from_quat(quats))
             hit_id = np.where(raw.kind == HIT_FINKEN, self._ids[np.maximum(raw.index, 0)], raw.index)
             hit_id = np.where(raw.kind == HIT_NONE, -1, hit_id)
-            self._readings = Readings(self._ids.copy(), raw.distance, raw.kind, hit_id)
-            self._readings_step = self.steps
-        return self._readings
+            self._cache["readings"] = Readings(self._ids.copy(), raw.distance, raw.kind, hit_id)
+        return self._cache["readings"]
 
     @property
     def state(self) -> State:
-        slots = self._slots
-        qpos = self.world.qpos[slots]
-        qvel = self.world.qvel[slots]
-        pitch, roll, yaw = euler_from_rotation(rotation_from_quat(qpos[:, 3:]))
-        return State(self._ids.copy(), qpos[:, :3], qvel[:, :3], qvel[:, 3:], qpos[:, 3:], pitch, roll, yaw)
+        """Physics state of all finkens now (computed once per step)."""
+        if "state" not in self._cache:
+            slots = self._slots
+            qpos = self.world.qpos[slots]
+            qvel = self.world.qvel[slots]
+            pitch, roll, yaw = euler_from_rotation(rotation_from_quat(qpos[:, 3:]))
+            self._cache["state"] = State(
+                self._ids.copy(), qpos[:, :3], qvel[:, :3], qvel[:, 3:], qpos[:, 3:], pitch, roll, yaw
+            )
+        return self._cache["state"]
 
     def contacts(self) -> np.ndarray:
         """Current contacts involving finkens as (k, 2) ids; −1 stands for floor or wall."""

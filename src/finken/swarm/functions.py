@@ -9,9 +9,9 @@ right +y; angles in degrees), so a positive x error (target behind) asks for a
 positive pitch and a positive y error (target to the right) for a positive roll.
 
 These are the reference: the vectorized swarm behaviour must give the same numbers
-as these functions applied finken by finken (up to floating-point rounding of
-``exp``/``cos``/``atan2`` between libm and numpy). The order of every sum is
-therefore written down where it matters. "No reading" is ``None`` (a ``NaN`` given
+as these functions applied finken by finken, bit for bit. That is why ``exp``,
+``cos`` and ``atan2`` are numpy's (libm's can differ in the last digit) and why the
+order of every sum is written down where it matters. "No reading" is ``None`` (a ``NaN`` given
 to :class:`Readings` becomes ``None``).
 """
 
@@ -227,7 +227,7 @@ def is_distance_to_floor(
     """
     if distance is None:
         return False
-    cosine = math.cos(math.radians(CONE_HALF_ANGLE - angle))
+    cosine = float(np.cos(np.radians(CONE_HALF_ANGLE - angle)))
     if cosine <= 0.0:
         return False
     return abs(distance - bottom_distance / cosine) < config.difference_range
@@ -265,7 +265,7 @@ def are_distances_to_wall(
 
 def get_yaw_error(left: float, right: float) -> float:
     """The yaw change (degrees) that turns a wall seen at ``left`` and ``right`` square: atan2(left, right)."""
-    return math.degrees(math.atan2(left, right))
+    return float(np.degrees(np.arctan2(left, right)))
 
 
 # --------------------------------------------------------------------------- attraction
@@ -287,7 +287,7 @@ def get_attraction_repulsion_position(
     a, b, c = config.a, config.b, config.c
     sx = sy = sz = 0.0
     for x, y, z in other_positions:
-        factor = a - b * math.exp(-(x * x + y * y + z * z) / c)
+        factor = a - b * float(np.exp(-(x * x + y * y + z * z) / c))
         sx, sy, sz = sx + x * factor, sy + y * factor, sz + z * factor
     tx, ty, tz = (0.0, 0.0, 0.0) if target_position is None else target_position
     pull = config.w_target * a
