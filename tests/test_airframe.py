@@ -12,8 +12,8 @@ from finken.scene import Scene
 from finken.simulation import Simulation
 
 
-def fly(commands, steps, yaw=0.0, z=1.5):
-    sim = Simulation(Scene(), seed=0)
+def fly(commands, steps, yaw=0.0, z=1.5, airframe=None, scene=None):
+    sim = Simulation(scene or Scene(), seed=0, airframe=airframe)
     sim.add_finken((0.0, 0.0, z), yaw=yaw)
     sim.set_commands(**commands)
     history = []
@@ -59,10 +59,18 @@ def test_positive_roll_accelerates_toward_the_right():
 
 
 def test_tilt_gives_the_acceleration_of_physics():
-    # Between t = 1 s and 2 s the tilt is steady at 5°: a = g·sin(5°) ≈ 0.855 m/s².
-    _, history = fly({"throttle": 50, "pitch": 5.0}, 40)
+    # Without drag, between t = 1 s and 2 s the tilt is steady at 5°: a = g·sin(5°) ≈ 0.855 m/s².
+    _, history = fly({"throttle": 50, "pitch": 5.0}, 40, airframe=Airframe(drag=0.0))
     acceleration = (history[39].velocities[0, 0] - history[19].velocities[0, 0]) / 1.0
     assert acceleration == pytest.approx(GRAVITY * np.sin(np.radians(5.0)), rel=0.05)
+
+
+def test_drag_limits_the_speed_of_a_tilted_finken():
+    # Thrust ≈ m·g leans by 5°: terminal speed = m·g·sin(5°) / drag ≈ 1.62 m/s.
+    airframe = Airframe()
+    _, history = fly({"throttle": 50, "pitch": 5.0}, 400, airframe=airframe, scene=Scene(room_size=(80.0, 80.0)))
+    terminal = airframe.mass * GRAVITY * np.sin(np.radians(5.0)) / airframe.drag
+    assert history[-1].velocities[0, 0] == pytest.approx(terminal, rel=0.05)
 
 
 def test_yaw_command_turns_to_the_heading():
@@ -74,10 +82,13 @@ def test_yaw_command_turns_to_the_heading():
 
 @pytest.mark.parametrize("throttle, sign", [(55.0, 1.0), (45.0, -1.0)])
 def test_throttle_above_hover_climbs_and_below_descends(throttle, sign):
-    _, history = fly({"throttle": throttle}, 20)
+    sim, history = fly({"throttle": throttle}, 20)
     climb = history[-1].positions[0, 2] - 1.5
-    # (T − mg)/m over 1 s: ±0.1 g·t²/2 ≈ ±0.49 m for a 10 % change of thrust.
-    assert sign * climb == pytest.approx(0.5 * 0.1 * GRAVITY, rel=0.05)
+    # Net force ±0.1·m·g against linear drag k: z(t) = (F/k)·(t − τ(1 − e^(−t/τ))), τ = m/k.
+    a = sim.airframe
+    force, tau, t = 0.1 * a.mass * GRAVITY, a.mass / a.drag, 1.0
+    expected = force / a.drag * (t - tau * (1 - np.exp(-t / tau)))
+    assert sign * climb == pytest.approx(expected, rel=0.05)
 
 
 def test_throttle_zero_falls_and_lands_on_the_floor():

@@ -49,6 +49,11 @@ class Airframe:
     base_per_throttle: float = 5.8565 / 100.0
     #: Reaction torque per unit of mixer output (N·m).
     torque_per_unit: float = 0.002
+    #: Linear air drag (N per m/s) opposing the velocity: the rotors' induced drag,
+    #: which V-REP's model left out. Without it a level finken coasts forever and the
+    #: spec's random walk winds the speed up until finkens hit walls and each other;
+    #: with it a 5° tilt settles at about 1.6 m/s (time constant m/drag ≈ 1.9 s).
+    drag: float = 0.15
     pitch_pid: PIDGains = field(default_factory=lambda: PIDGains(0.2, 0.01, 1.5))
     roll_pid: PIDGains = field(default_factory=lambda: PIDGains(0.2, 0.01, 1.5))
     yaw_pid: PIDGains = field(default_factory=lambda: PIDGains(0.1, 0.001, 1.9))

@@ -169,8 +169,12 @@ class PhysicsWorld:
         """
         self.qfrc[:, 3:] = self.torque
         thrust = self.thrust[:, None]
+        drag = self.airframe.drag
         for _ in range(substeps):
-            self.qfrc[:, :3] = thrust * body_up_from_quat(self.qpos[:, 3:])
+            force = thrust * body_up_from_quat(self.qpos[:, 3:])
+            if drag:
+                force -= drag * self.qvel[:, :3]
+            self.qfrc[:, :3] = force
             mujoco.mj_step(self.model, self.data)
 
     @property
