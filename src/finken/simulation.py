@@ -326,7 +326,8 @@ class Simulation:
             slots = self._slots
             quats = self.world.qpos[slots, 3:]
             raw = self.sensors.sense(self.world.qpos[slots, :3], rotation_from_quat(quats))
-            hit_id = np.where(raw.kind == HIT_FINKEN, self._ids[np.maximum(raw.index, 0)], raw.index)
+            finken = raw.kind == HIT_FINKEN
+            hit_id = np.where(finken, self._ids[np.where(finken, raw.index, 0)], raw.index)
             hit_id = np.where(raw.kind == HIT_NONE, -1, hit_id)
             self._cache["readings"] = Readings(self._ids.copy(), raw.distance, raw.kind, hit_id)
         return self._cache["readings"]
