@@ -164,18 +164,19 @@ class PhysicsWorld:
     def step(self, substeps: int) -> None:
         """Advance ``substeps`` physics steps with the current thrust and torque.
 
-        Torques are body-frame and stay as set; thrust follows the body's up axis,
-        recomputed from the quaternion before every substep.
+        As V-REP did, the wrench is set once per control step: body-frame torques
+        (exact, they turn with the body) and the thrust along the body's up axis and
+        the drag against the velocity, both as of the step's start (world frame).
+        Over one 50 ms step the up axis turns by well under a degree in normal
+        flight, and the drag's time constant is ~2 s, so holding them is accurate;
+        it lets MuJoCo run all substeps in one call.
         """
+        force = self.thrust[:, None] * body_up_from_quat(self.qpos[:, 3:])
+        if self.airframe.drag:
+            force -= self.airframe.drag * self.qvel[:, :3]
+        self.qfrc[:, :3] = force
         self.qfrc[:, 3:] = self.torque
-        thrust = self.thrust[:, None]
-        drag = self.airframe.drag
-        for _ in range(substeps):
-            force = thrust * body_up_from_quat(self.qpos[:, 3:])
-            if drag:
-                force -= drag * self.qvel[:, :3]
-            self.qfrc[:, :3] = force
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, nstep=substeps)
 
     @property
     def time(self) -> float:
