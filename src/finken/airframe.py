@@ -17,9 +17,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
-from .frames import wrap_degrees
 
 GRAVITY = 9.81
 
@@ -106,18 +106,20 @@ SPIN_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
 
 
 class AttitudeController:
-    """The on-board attitude loop and mixer for ``capacity`` finkens at once.
+    """The on-board attitude loop and mixer for ``capacity`` finken slots at once.
 
     State (integral, previous error) is kept per slot; :meth:`reset` clears slots
-    when a finken is added or removed.
+    when a finken is added or removed. :meth:`apply` is the hot path: one compiled
+    pass over all slots from physics state and commands to the forces on the bodies.
     """
 
     def __init__(self, airframe: Airframe, capacity: int = 0) -> None:
         self.airframe = airframe
         gains = [airframe.pitch_pid, airframe.roll_pid, airframe.yaw_pid]
-        self._kp = np.array([g.p for g in gains])
-        self._ki = np.array([g.i for g in gains])
-        self._kd = np.array([g.d for g in gains])
+        self.gains = np.array([[g.p for g in gains], [g.i for g in gains], [g.d for g in gains]])
+        r = airframe.rotor_positions
+        #: Per rotor: x, y of its centre, and its pitch, roll and spin signs.
+        self.rotors = np.column_stack([r[:, 0], r[:, 1], PITCH_SIGNS, ROLL_SIGNS, SPIN_SIGNS])
         self.integral = np.zeros((capacity, 3))
         self.previous = np.zeros((capacity, 3))
 
@@ -132,32 +134,59 @@ class AttitudeController:
         self.integral[slots] = 0.0
         self.previous[slots] = 0.0
 
-    def rotor_outputs(self, commands: np.ndarray, attitude: np.ndarray) -> np.ndarray:
-        """Mixer outputs u (n, 4) ≥ 0 for commands (n, 4) and measured attitude (n, 3).
+    def apply(self, qpos: np.ndarray, qvel: np.ndarray, commands: np.ndarray, active: np.ndarray,
+              qfrc: np.ndarray) -> None:
+        """One control step: write every slot's force and torque into ``qfrc`` (capacity, 6).
 
-        ``commands`` columns are pitch, roll, yaw (degrees) and throttle (percent);
-        ``attitude`` columns are the measured pitch, roll, yaw (degrees).
+        ``qpos`` (capacity, 7) and ``qvel`` (capacity, 6) are MuJoCo's free-joint
+        state; ``commands`` (capacity, 4) pitch, roll, yaw (degrees), throttle (%).
+        Active slots get thrust along the body's up axis and drag against their
+        velocity (world frame) and the rotors' torque (body frame, as MuJoCo's free
+        joints take it); parked slots get a force that carries their weight.
         """
-        error = np.radians(wrap_degrees(commands[:, :3] - attitude))
-        self.integral += error
-        correction = self._kp * error + self._ki * self.integral + self._kd * (error - self.previous)
-        self.previous = error
-        base = self.airframe.base_per_throttle * np.clip(commands[:, 3], 0.0, 100.0)
-        mix = (
-            1.0
-            + correction[:, 0:1] * PITCH_SIGNS
-            + correction[:, 1:2] * ROLL_SIGNS
-            + correction[:, 2:3] * SPIN_SIGNS
-        )
-        return np.maximum(base[:, None] * mix, 0.0)
-
-    def body_wrench(self, outputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Total thrust (n,) along body +z and body-frame torque (n, 3) from outputs."""
         a = self.airframe
-        thrust = a.thrust_per_unit * outputs
-        r = a.rotor_positions
-        torque = np.stack(
-            [thrust @ r[:, 1], -(thrust @ r[:, 0]), a.torque_per_unit * (outputs @ SPIN_SIGNS)],
-            axis=-1,
+        _control_step(
+            qpos, qvel, commands, active, self.integral, self.previous, self.gains, self.rotors,
+            a.base_per_throttle, a.thrust_per_unit, a.torque_per_unit, a.drag, a.mass * GRAVITY, qfrc,
         )
-        return thrust.sum(axis=1), torque
+
+
+@numba.njit(cache=True)
+def _control_step(qpos, qvel, commands, active, integral, previous, gains, rotors, base_per_throttle,
+                  thrust_per_unit, torque_per_unit, drag, weight, qfrc):  # pragma: no cover - compiled
+    deg = np.pi / 180.0
+    for k in range(qpos.shape[0]):
+        if not active[k]:
+            qfrc[k, :] = 0.0
+            qfrc[k, 2] = weight
+            continue
+        w, x, y, z = qpos[k, 3], qpos[k, 4], qpos[k, 5], qpos[k, 6]
+        r20 = 2.0 * (x * z - w * y)
+        r21 = 2.0 * (y * z + w * x)
+        r22 = 1.0 - 2.0 * (x * x + y * y)
+        attitude = (
+            np.arcsin(min(1.0, max(-1.0, -r20))) / deg,
+            -np.arctan2(r21, r22) / deg,
+            np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z)) / deg,
+        )
+        correction = np.empty(3)
+        for j in range(3):
+            error = ((commands[k, j] - attitude[j] + 180.0) % 360.0 - 180.0) * deg
+            integral[k, j] += error
+            correction[j] = gains[0, j] * error + gains[1, j] * integral[k, j] + gains[2, j] * (error - previous[k, j])
+            previous[k, j] = error
+        base = base_per_throttle * min(100.0, max(0.0, commands[k, 3]))
+        thrust = tx = ty = tz = 0.0
+        for i in range(4):
+            u = base * (1.0 + correction[0] * rotors[i, 2] + correction[1] * rotors[i, 3]
+                        + correction[2] * rotors[i, 4])
+            u = max(u, 0.0)
+            f = thrust_per_unit * u
+            thrust += f
+            tx += rotors[i, 1] * f
+            ty -= rotors[i, 0] * f
+            tz += torque_per_unit * rotors[i, 4] * u
+        up = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), r22)
+        for j in range(3):
+            qfrc[k, j] = thrust * up[j] - drag * qvel[k, j]
+        qfrc[k, 3], qfrc[k, 4], qfrc[k, 5] = tx, ty, tz

@@ -23,7 +23,6 @@ import mujoco
 import numpy as np
 
 from .airframe import GRAVITY, Airframe
-from .frames import body_up_from_quat
 from .scene import Scene
 
 PARKING_DEPTH = -100.0
@@ -80,8 +79,6 @@ class PhysicsWorld:
         self.airframe = airframe
         self.physics_dt = physics_dt
         self.active = np.zeros(0, dtype=bool)
-        self.thrust = np.zeros(0)
-        self.torque = np.zeros((0, 3))
         self._compile(capacity)
 
     # ------------------------------------------------------------------ layout
@@ -106,15 +103,8 @@ class PhysicsWorld:
         self.geom_of_slot = np.arange(capacity) + model.ngeom - capacity
         grow = capacity - n_old
         self.active = np.concatenate([self.active, np.zeros(grow, dtype=bool)])
-        self.thrust = np.concatenate([self.thrust, np.full(grow, self.parked_thrust)])
-        self.torque = np.vstack([self.torque, np.zeros((grow, 3))])
         self._set_collisions(np.flatnonzero(self.active), True)
         mujoco.mj_forward(model, data)
-
-    @property
-    def parked_thrust(self) -> float:
-        """The upward force that holds a parked body still against gravity."""
-        return self.airframe.mass * GRAVITY
 
     def reserve(self, capacity: int) -> None:
         """Make room for at least ``capacity`` slots (rebuilding the model if needed)."""
@@ -145,8 +135,6 @@ class PhysicsWorld:
         self.qvel[slots] = 0.0
         self.data.qacc_warmstart.reshape(-1, 6)[slots] = 0.0
         self.active[slots] = True
-        self.thrust[slots] = 0.0
-        self.torque[slots] = 0.0
         self._set_collisions(slots, True)
 
     def park(self, slots: np.ndarray) -> None:
@@ -156,26 +144,18 @@ class PhysicsWorld:
         self.qvel[slots] = 0.0
         self.data.qacc_warmstart.reshape(-1, 6)[slots] = 0.0
         self.active[slots] = False
-        self.thrust[slots] = self.parked_thrust
-        self.torque[slots] = 0.0
         self._set_collisions(slots, False)
 
     # ------------------------------------------------------------------ step
     def step(self, substeps: int) -> None:
-        """Advance ``substeps`` physics steps with the current thrust and torque.
+        """Advance ``substeps`` physics steps with the forces in ``qfrc`` held.
 
-        As V-REP did, the wrench is set once per control step: body-frame torques
-        (exact, they turn with the body) and the thrust along the body's up axis and
-        the drag against the velocity, both as of the step's start (world frame).
-        Over one 50 ms step the up axis turns by well under a degree in normal
-        flight, and the drag's time constant is ~2 s, so holding them is accurate;
-        it lets MuJoCo run all substeps in one call.
+        As in V-REP, the airframe sets the wrench once per control step. Torques are
+        body-frame (exact as the body turns); thrust and drag are world-frame as of the
+        step's start. Over one 50 ms step the up axis turns well under a degree in
+        normal flight and the drag's time constant is ~2 s, so holding them is
+        accurate, and MuJoCo runs all substeps in one call.
         """
-        force = self.thrust[:, None] * body_up_from_quat(self.qpos[:, 3:])
-        if self.airframe.drag:
-            force -= self.airframe.drag * self.qvel[:, :3]
-        self.qfrc[:, :3] = force
-        self.qfrc[:, 3:] = self.torque
         mujoco.mj_step(self.model, self.data, nstep=substeps)
 
     @property

@@ -310,12 +310,7 @@ class Simulation:
         for _ in range(int(n)):
             if self.controller is not None:
                 self.controller(self)
-            attitude = np.stack(euler_from_rotation(rotation_from_quat(world.qpos[:, 3:])), axis=-1)
-            outputs = self.attitude.rotor_outputs(self._commands, attitude)
-            thrust, torque = self.attitude.body_wrench(outputs)
-            active = world.active
-            world.thrust = np.where(active, thrust, world.parked_thrust)
-            world.torque = np.where(active[:, None], torque, 0.0)
+            self.attitude.apply(world.qpos, world.qvel, self._commands, world.active, world.qfrc)
             world.step(self.substeps)
             self.steps += 1
             self._cache.clear()

@@ -14,6 +14,7 @@ import time
 import mujoco
 import numpy as np
 
+from ..airframe import GRAVITY
 from ..scene import Scene
 from ..simulation import Simulation
 
@@ -61,7 +62,7 @@ def measure(count: int, steps: int, repeats: int = 3) -> dict:
     world = sim.world
     model, data = world.model, world.data
     world.qfrc[:] = 0.0
-    world.qfrc[:, 2] = world.parked_thrust  # hover force on every body, fixed
+    world.qfrc[:, 2] = sim.airframe.mass * GRAVITY  # hover force on every body, fixed
     substeps = sim.substeps
 
     def mujoco_only(k: int) -> None:
