@@ -38,7 +38,13 @@ def _peers(args) -> dict:
     return peers.run(args.finkens or (1, 10, 100), quick=args.quick)
 
 
-BENCHMARKS = {"core": _core, "peers": _peers}
+def _swarm(args) -> dict:
+    from . import swarm
+
+    return swarm.run(args.finkens or (4, 100, 1000), quick=args.quick)
+
+
+BENCHMARKS = {"core": _core, "peers": _peers, "swarm": _swarm}
 
 
 def run_benchmark(args) -> int:

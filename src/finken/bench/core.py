@@ -39,73 +39,86 @@ def hovering_simulation(count: int, seed: int = 0) -> Simulation:
     return sim
 
 
-def _best_seconds_per_step(run_steps, steps: int, repeats: int) -> float:
-    best = np.inf
+def best_seconds_per_step(workloads: dict, steps: int, repeats: int) -> dict:
+    """Best time per control step of each workload, measured interleaved.
+
+    Each workload is a function that runs k control steps. Interleaving the repeats
+    (A, B, A, B, …) exposes all of them to the same machine load.
+    """
+    for run_steps in workloads.values():
+        run_steps(5)  # warm up (compilation, caches)
+    best = dict.fromkeys(workloads, np.inf)
     for _ in range(repeats):
-        start = time.perf_counter()
-        run_steps(steps)
-        best = min(best, (time.perf_counter() - start) / steps)
+        for name, run_steps in workloads.items():
+            start = time.perf_counter()
+            run_steps(steps)
+            best[name] = min(best[name], (time.perf_counter() - start) / steps)
     return best
 
 
-def measure(count: int, steps: int, repeats: int = 3) -> dict:
-    sim = hovering_simulation(count)
+def full_stack(sim: Simulation):
+    """Control steps with every sensor read, as a behaviour would."""
 
-    def full_stack(k: int) -> None:
+    def run_steps(k: int) -> None:
         for _ in range(k):
             sim.step()
             sim.sense()
 
-    full_stack(5)  # warm up
-    full = _best_seconds_per_step(full_stack, steps, repeats)
+    return run_steps
 
+
+def mujoco_only(sim: Simulation):
+    """The same world stepped by MuJoCo alone: constant hover forces, nothing else."""
     world = sim.world
-    model, data = world.model, world.data
+    model, data, substeps = world.model, world.data, sim.substeps
     world.qfrc[:] = 0.0
-    world.qfrc[:, 2] = sim.airframe.mass * GRAVITY  # hover force on every body, fixed
-    substeps = sim.substeps
+    world.qfrc[:, 2] = sim.airframe.mass * GRAVITY
 
-    def mujoco_only(k: int) -> None:
+    def run_steps(k: int) -> None:
         for _ in range(k):
             mujoco.mj_step(model, data, nstep=substeps)
 
-    mujoco_only(5)
-    bare = _best_seconds_per_step(mujoco_only, steps, repeats)
-    dt = sim.control_dt
+    return run_steps
+
+
+def rates(seconds_per_step: float, count: int, control_dt: float) -> dict:
+    return {
+        "real_time_factor": round(control_dt / seconds_per_step, 2),
+        "finken_steps_per_s": round(count / seconds_per_step),
+        "ms_per_control_step": round(seconds_per_step * 1e3, 4),
+    }
+
+
+def measure(count: int, steps: int, repeats: int = 3) -> dict:
+    sim, bare_sim = hovering_simulation(count), hovering_simulation(count)
+    best = best_seconds_per_step({"full": full_stack(sim), "bare": mujoco_only(bare_sim)}, steps, repeats)
     return {
         "finkens": count,
         "room_size_m": list(sim.scene.room_size),
         "control_steps": steps,
-        "full_stack": {
-            "real_time_factor": round(dt / full, 2),
-            "finken_steps_per_s": round(count / full),
-            "ms_per_control_step": round(full * 1e3, 4),
-        },
-        "mujoco_only": {
-            "real_time_factor": round(dt / bare, 2),
-            "finken_steps_per_s": round(count / bare),
-            "ms_per_control_step": round(bare * 1e3, 4),
-        },
-        "full_to_mujoco_ratio": round(full / bare, 3),
+        "full_stack": rates(best["full"], count, sim.control_dt),
+        "mujoco_only": rates(best["bare"], count, sim.control_dt),
+        "full_to_mujoco_ratio": round(best["full"] / best["bare"], 3),
     }
 
 
+def steps_for(count: int, budget_s: float) -> int:
+    """Enough control steps for about ``budget_s`` seconds of full-stack work."""
+    probe = hovering_simulation(count)
+    full_stack(probe)(2)
+    start = time.perf_counter()
+    full_stack(probe)(3)
+    per_step = (time.perf_counter() - start) / 3
+    return int(np.clip(budget_s / per_step, 10, 5000))
+
+
 def run(counts=(4, 100, 1000), quick: bool = False) -> dict:
-    budget = 0.3 if quick else 1.5  # seconds of full-stack work per measurement, roughly
-    results = []
-    for count in counts:
-        probe = hovering_simulation(count)
-        start = time.perf_counter()
-        for _ in range(3):
-            probe.step()
-            probe.sense()
-        per_step = (time.perf_counter() - start) / 3
-        steps = int(np.clip(budget / per_step, 10, 5000))
-        results.append(measure(count, steps, repeats=2 if quick else 3))
+    budget = 0.3 if quick else 1.5
+    repeats = 2 if quick else 3
     return {
         "benchmark": "core",
         "control_dt_s": 0.05,
         "physics_dt_s": 0.005,
         "mujoco": mujoco.__version__,
-        "results": results,
+        "results": [measure(count, steps_for(count, budget), repeats) for count in counts],
     }
