@@ -1,5 +1,9 @@
 """The command line: summaries, JSON, and bad input without tracebacks."""
 
+import contextlib
+import csv
+import importlib.util
+import io
 import json
 import subprocess
 import sys
@@ -7,16 +11,135 @@ import sys
 import pytest
 
 from finken.cli import main
+from finken.metrics import COLUMNS
 
 
 def finken(*args):
     return subprocess.run([sys.executable, "-m", "finken.cli", *args], capture_output=True, text=True, timeout=600)
 
 
-def test_run_headless_prints_a_summary():
-    result = finken("run", "--headless", "--duration", "2", "--finkens", "4")
+def test_run_headless_prints_a_summary(tmp_path):
+    result = finken("run", "--headless", "--duration", "2", "--finkens", "4", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     assert "4 finkens" in result.stdout and "real time" in result.stdout
+    for words in ("collisions finken–finken", "height error", "nearest neighbour", "desired 1.57 m", "SSE",
+                  "aggregated"):
+        assert words in result.stdout
+    assert "Traceback" not in result.stderr
+
+
+# ------------------------------------------------------------ the swarm scene's outputs
+def main_capture(argv):
+    """``finken`` in-process: (exit code, stdout, stderr)."""
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = main(argv)
+    return code, stdout.getvalue(), stderr.getvalue()
+
+
+def swarm(tmp_path, *args):
+    """``finken run --headless --out tmp_path/out ARGS`` in-process."""
+    return main_capture(["run", "--headless", "--out", str(tmp_path / "out"), *args])
+
+
+def read_csv(path):
+    with open(path, newline="") as file:
+        return list(csv.reader(file))
+
+
+def test_swarm_run_writes_csv_and_png(tmp_path):
+    code, out, err = swarm(tmp_path, "--duration", "2", "--finkens", "3")
+    assert code == 0, err
+    rows = read_csv(tmp_path / "out" / "timeseries.csv")
+    assert tuple(rows[0]) == COLUMNS and len(rows) == 1 + 40  # 2 s of 50 ms steps
+    assert {row[1] for row in rows[1:]} == {"3"}
+    assert float(rows[-1][0]) == pytest.approx(2.0)
+    png = (tmp_path / "out" / "sse.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert str(tmp_path / "out" / "timeseries.csv") in out and str(tmp_path / "out" / "sse.png") in out
+
+
+def test_swarm_refuses_to_overwrite_without_force(tmp_path):
+    assert swarm(tmp_path, "--duration", "1")[0] == 0
+    files = [tmp_path / "out" / name for name in ("timeseries.csv", "sse.png")]
+    before = [(p.read_bytes(), p.stat().st_mtime_ns) for p in files]
+    code, out, err = swarm(tmp_path, "--duration", "0.5", "--seed", "3")
+    assert code == 2 and "--force" in err and "timeseries.csv" in err and "sse.png" in err
+    assert len(err.strip().splitlines()) == 1 and out == ""
+    assert [(p.read_bytes(), p.stat().st_mtime_ns) for p in files] == before
+    # one existing file is enough to refuse, and the other is not written either
+    files[0].unlink()
+    code, _, err = swarm(tmp_path, "--duration", "0.5")
+    assert code == 2 and "sse.png already exists" in err and not files[0].exists()
+
+
+def test_swarm_force_overwrites(tmp_path):
+    assert swarm(tmp_path, "--duration", "1")[0] == 0
+    png = (tmp_path / "out" / "sse.png").read_bytes()
+    code, _, err = swarm(tmp_path, "--duration", "0.5", "--seed", "3", "--force")
+    assert code == 0, err
+    assert len(read_csv(tmp_path / "out" / "timeseries.csv")) == 1 + 10
+    assert (tmp_path / "out" / "sse.png").read_bytes() != png
+    assert not [p.name for p in (tmp_path / "out").iterdir() if p.name.endswith(".tmp")]
+
+
+def test_bad_config_key_is_one_line_naming_the_dotted_key(tmp_path):
+    config = tmp_path / "swarm.toml"
+    config.write_text("[attraction_repulsion]\na = 1\nd = 3\n")
+    result = finken("run", "--headless", "--duration", "1", "--config", str(config), "--out", str(tmp_path / "out"))
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert "attraction_repulsion.d" in result.stderr and str(config) in result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_config_file_says_so(tmp_path):
+    missing = tmp_path / "nope.toml"
+    code, _, err = swarm(tmp_path, "--duration", "1", "--config", str(missing))
+    assert code == 2 and "cannot read swarm configuration file" in err and str(missing) in err
+    assert "No such file" in err and not (tmp_path / "out").exists()
+
+
+def test_config_file_is_used_and_its_warnings_are_one_line(tmp_path):
+    config = tmp_path / "swarm.toml"
+    config.write_text("[height]\nvalue = 2.0\n[attraction_repulsion]\nw_target = 0.5\n")
+    code, out, err = swarm(tmp_path, "--duration", "1", "--config", str(config))
+    assert code == 0, err
+    assert "target 2 m" in out
+    (warning,) = [line for line in err.splitlines() if "warning" in line]
+    assert "w_target" in warning and str(config) in warning
+
+
+def test_add_every_adds_finkens_by_the_original_rule(tmp_path):
+    code, out, err = swarm(tmp_path, "--duration", "3", "--finkens", "2", "--add-every", "1")
+    assert code == 0, err
+    counts = [int(row[1]) for row in read_csv(tmp_path / "out" / "timeseries.csv")[1:]]
+    # added after the steps at 1 s and 2 s (not after the last one, at 3 s)
+    assert counts[:20] == [2] * 20 and counts[20:40] == [3] * 20 and counts[40:] == [4] * 20
+    assert "4 finkens (2 at the start, 2 added)" in out
+
+
+def test_options_before_and_after_the_scene_name(tmp_path):
+    code, out, err = swarm(tmp_path, "--seed", "3", "swarm", "--duration", "0.5", "--finkens", "2")
+    assert code == 0, err
+    assert "2 finkens, seed 3" in out
+    assert len(read_csv(tmp_path / "out" / "timeseries.csv")) == 1 + 10
+
+
+def test_quiet_prints_only_the_paths_and_no_headless_says_no_live_view(tmp_path):
+    code, out, err = swarm(tmp_path, "--duration", "0.5", "--quiet")
+    assert code == 0 and err == ""
+    assert out.splitlines() == [str(tmp_path / "out" / "timeseries.csv"), str(tmp_path / "out" / "sse.png")]
+    code, out, err = main_capture(["run", "--duration", "0.5", "--out", str(tmp_path / "live")])
+    assert code == 0 and "live view is not available yet" in err and "real time" in out
+
+
+def test_landscape_scene_says_when_it_is_not_available():
+    if importlib.util.find_spec("finken.landscape.run") is not None:
+        pytest.skip("finken.landscape.run exists")
+    result = finken("run", "landscape", "--duration", "3")
+    assert result.returncode == 2 and "the landscape scene is not available yet" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(
@@ -24,6 +147,10 @@ def test_run_headless_prints_a_summary():
     [
         (["run", "--headless", "--duration", "-1"], "must be a positive number"),
         (["run", "--headless", "--seed", "x"], "seed 'x' is not an integer"),
+        (["run", "--headless", "--finkens", "2.5"], "'2.5' is not an integer"),
+        (["run", "--headless", "--add-every", "0"], "--add-every: '0' must be a positive number"),
+        (["run", "swarm", "--duration", "inf"], "--duration: 'inf' must be a positive number"),
+        (["run", "--headless", "--duration", "0.01"], "shorter than one control step"),
         (["run", "--headless", "--scene", "/nonexistent/room.toml"], "does not exist"),
     ],
 )
