@@ -2,11 +2,11 @@
 
 import contextlib
 import csv
-import importlib.util
 import io
 import json
 import subprocess
 import sys
+import types
 
 import pytest
 
@@ -134,12 +134,32 @@ def test_quiet_prints_only_the_paths_and_no_headless_says_no_live_view(tmp_path)
     assert code == 0 and "live view is not available yet" in err and "real time" in out
 
 
-def test_landscape_scene_says_when_it_is_not_available():
-    if importlib.util.find_spec("finken.landscape.run") is not None:
-        pytest.skip("finken.landscape.run exists")
-    result = finken("run", "landscape", "--duration", "3")
-    assert result.returncode == 2 and "the landscape scene is not available yet" in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
+def with_landscape(monkeypatch, module, problem=None):
+    """Make ``finken run`` see ``module`` as finken.landscape.run (or none, with ``problem``)."""
+    from finken import run_command
+
+    monkeypatch.setattr(run_command, "_landscape_module", lambda: (module, problem))
+
+
+def test_landscape_scene_says_when_it_is_not_available(monkeypatch):
+    with_landscape(monkeypatch, None, "the landscape scene is not available yet")
+    code, out, err = main_capture(["run", "landscape", "--duration", "3", "--anything"])
+    assert code == 2 and out == ""
+    assert err.strip() == "finken: error: the landscape scene is not available yet"
+
+
+def test_landscape_scene_gets_the_shared_options_and_its_own(monkeypatch):
+    calls = []
+    module = types.SimpleNamespace(add_arguments=lambda parser: parser.add_argument("--preset", default="bowl"),
+                                   run=lambda args: calls.append(vars(args)) or 0)
+    with_landscape(monkeypatch, module)
+    assert main_capture(["run", "--seed", "3", "landscape", "--duration", "2", "--preset", "ramp", "--quiet"])[0] == 0
+    assert main_capture(["run", "landscape"])[0] == 0
+    first, second = calls
+    assert (first["seed"], first["duration"], first["preset"], first["quiet"]) == (3, 2.0, "ramp", True)
+    assert (second["seed"], second["duration"], second["out"], second["preset"]) == (0, None, None, "bowl")
+    code, _, err = main_capture(["run", "--add-every", "2", "landscape"])
+    assert code == 2 and "--add-every is an option of the swarm scene" in err and len(calls) == 2
 
 
 @pytest.mark.parametrize(

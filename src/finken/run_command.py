@@ -11,8 +11,11 @@ SPACE key). At the end it prints a summary and writes ``timeseries.csv`` and
 ``landscape`` is the landscape-search scene, provided by ``finken.landscape.run``
 (``add_arguments(parser)`` and ``run(args) -> int``) when that module exists.
 
-Options go after the scene name (``finken run swarm --duration 30``) or, for the
-swarm scene, straight after ``run`` (``finken run --duration 30``).
+Options go after the scene name (``finken run swarm --duration 30``) or straight
+after ``run`` (``finken run --duration 30``). The shared ones (--headless,
+--duration, --seed, --out, --force, --quiet) are defined here for every scene; a
+scene module adds only its own. Swarm-only options given before ``landscape`` are
+refused rather than ignored.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from .swarm.behaviour import SwarmBehaviour
 #: The original scene starts its finkens at flight height; added ones appear at 2.5 m.
 START_HEIGHT = 2.4
 DEFAULT_DURATION = 120.0
+DEFAULT_FINKENS = 4
 CSV_NAME = "timeseries.csv"
 PNG_NAME = "sse.png"
 #: Collisions in the first seconds (finkens settling after being placed) are reported apart.
@@ -77,35 +81,58 @@ def _seed(text: str) -> int:
         raise argparse.ArgumentTypeError(f"seed {text!r} is not an integer") from None
 
 
-def _add_swarm_arguments(parser: argparse.ArgumentParser, defaults: bool) -> None:
-    """The swarm scene's options; without ``defaults`` only given options are set.
+#: Options of ``run`` that only the swarm scene has (their defaults are None: "not given").
+SWARM_ONLY = ("finkens", "scene", "config", "add_every")
 
-    The options exist twice (on ``run`` and on ``run swarm``); the copy on the
-    sub-parser must not overwrite values given before the scene name with defaults.
+
+def _add_shared_arguments(parser: argparse.ArgumentParser, defaults: bool, scene: str) -> None:
+    """Options every scene has: --headless, --duration, --seed, --out, --force, --quiet.
+
+    They exist on ``run`` (``defaults=True``) and again on each scene's parser, where
+    only options actually given are set (``argparse.SUPPRESS``), so a value given
+    before the scene name is not overwritten by a default. ``--duration`` and
+    ``--out`` default to None: each scene fills in its own default.
     """
 
     def default(value: Any) -> Any:
         return value if defaults else argparse.SUPPRESS
 
+    if scene == "swarm":
+        duration_default = f"default {DEFAULT_DURATION:g}"
+        out_default = f"{CSV_NAME} and {PNG_NAME}; default out/swarm-seed<SEED>"
+    else:
+        duration_default = "default: the scene's own"
+        out_default = f"default out/{scene}-seed<SEED>"
     parser.add_argument("--headless", action="store_true", default=default(False),
                         help="run without the live view (the live view does not exist yet)")
-    parser.add_argument("--duration", type=_positive_float, default=default(DEFAULT_DURATION), metavar="SECONDS",
-                        help=f"simulated seconds (default {DEFAULT_DURATION:g})")
-    parser.add_argument("--finkens", type=_count, default=default(4), metavar="N",
-                        help=f"finkens at the start, placed by the original rule at z = {START_HEIGHT} m (default 4)")
+    parser.add_argument("--duration", type=_positive_float, default=default(None), metavar="SECONDS",
+                        help=f"simulated seconds ({duration_default})")
     parser.add_argument("--seed", type=_seed, default=default(0), help="random seed (default 0)")
-    parser.add_argument("--scene", metavar="FILE", default=default(None),
-                        help="load the room (and any finkens of its own) from a TOML scene file")
-    parser.add_argument("--config", metavar="FILE", default=default(None),
-                        help="swarm behaviour configuration (TOML; the spec's defaults for keys it omits)")
-    parser.add_argument("--add-every", type=_positive_float, default=default(None), metavar="SECONDS",
-                        help="add one finken by the original placement rule (z = 2.5 m) every SECONDS simulated")
-    parser.add_argument("--out", metavar="DIR", default=default(None),
-                        help=f"output directory for {CSV_NAME} and {PNG_NAME} (default out/swarm-seed<SEED>)")
+    parser.add_argument("--out", metavar="DIR", default=default(None), help=f"output directory ({out_default})")
     parser.add_argument("--force", action="store_true", default=default(False),
                         help="overwrite existing output files")
     parser.add_argument("--quiet", action="store_true", default=default(False),
-                        help="no progress bar, notes or summary; print only the paths of the written files")
+                        help="no progress bar, notes or summary; print only the paths of the written files"
+                        if scene == "swarm" else "no progress bar, notes or summary")
+
+
+def _add_swarm_arguments(parser: argparse.ArgumentParser, defaults: bool) -> None:
+    """The swarm scene's options (shared ones included); see :func:`_add_shared_arguments`."""
+
+    def default(value: Any) -> Any:
+        return value if defaults else argparse.SUPPRESS
+
+    _add_shared_arguments(parser, defaults, "swarm")
+    swarm = parser.add_argument_group("swarm scene")
+    swarm.add_argument("--finkens", type=_count, default=default(None), metavar="N",
+                       help=f"finkens at the start, placed by the original rule at z = {START_HEIGHT} m "
+                       f"(default {DEFAULT_FINKENS})")
+    swarm.add_argument("--scene", metavar="FILE", default=default(None),
+                       help="load the room (and any finkens of its own) from a TOML scene file")
+    swarm.add_argument("--config", metavar="FILE", default=default(None),
+                       help="swarm behaviour configuration (TOML; the spec's defaults for keys it omits)")
+    swarm.add_argument("--add-every", type=_positive_float, default=default(None), metavar="SECONDS",
+                       help="add one finken by the original placement rule (z = 2.5 m) every SECONDS simulated")
 
 
 class _SceneParser(argparse.ArgumentParser):
@@ -163,9 +190,11 @@ def register(subparsers) -> None:
     swarm.set_defaults(func=run_swarm)
     module, problem = _landscape_module()
     if module is not None:
-        landscape = scenes.add_parser("landscape", prog="finken run landscape", help="the landscape-search scene")
+        landscape = scenes.add_parser("landscape", prog="finken run landscape", help="the landscape-search scene",
+                                      description="The landscape-search scene (finken.landscape.run).")
+        _add_shared_arguments(landscape, defaults=False, scene="landscape")
         module.add_arguments(landscape)
-        landscape.set_defaults(func=module.run)
+        landscape.set_defaults(func=_run_landscape, landscape_run=module.run)
     else:
         landscape = scenes.add_parser("landscape", prog="finken run landscape",
                                       help="the landscape-search scene (not available yet)",
@@ -175,6 +204,15 @@ def register(subparsers) -> None:
 
 def _scene_missing(args) -> int:
     raise FinkenError(args.scene_problem)
+
+
+def _run_landscape(args) -> int:
+    """Refuse swarm-only options given before the scene name, then run the landscape scene."""
+    given = [name for name in SWARM_ONLY if getattr(args, name, None) is not None]
+    if given:
+        option = "--" + given[0].replace("_", "-")
+        raise FinkenError(f"{option} is an option of the swarm scene, not of the landscape scene")
+    return args.landscape_run(args)
 
 
 # --------------------------------------------------------------------- running
@@ -231,16 +269,18 @@ def run_swarm(args) -> int:
     notes: list[str] = []
     if not args.headless:
         notes.append("finken: the live view is not available yet; running headless")
+    duration = DEFAULT_DURATION if args.duration is None else args.duration
+    finkens = DEFAULT_FINKENS if args.finkens is None else args.finkens
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
     config, config_notes = _load_config(args.config)
     notes += config_notes
     behaviour = SwarmBehaviour(config)
-    sim = start_simulation(scene, args.finkens, args.seed, controller=behaviour)
+    sim = start_simulation(scene, finkens, args.seed, controller=behaviour)
     if sim.finken_count == 0 and args.add_every is None:
         raise FinkenError("nothing to simulate: the scene has no finkens, --finkens is 0 and there is no --add-every")
-    steps = int(round(args.duration / sim.control_dt))
+    steps = int(round(duration / sim.control_dt))
     if steps < 1:
-        raise FinkenError(f"--duration {args.duration:g} is shorter than one control step ({sim.control_dt:g} s)")
+        raise FinkenError(f"--duration {duration:g} is shorter than one control step ({sim.control_dt:g} s)")
     out, csv_path, png_path = _output_paths(args)
     try:
         out.mkdir(parents=True, exist_ok=True)
