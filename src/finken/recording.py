@@ -1,0 +1,611 @@
+"""Recordings: one Parquet row per finken per control step, and reading them back.
+
+A :class:`Recorder` writes what a :class:`~finken.simulation.Simulation` shows, step
+by step, into an Apache Parquet file (pyarrow) that pandas and polars read as they
+are (``pandas.read_parquet``, ``polars.read_parquet``); :func:`load_recording` reads
+it back as a :class:`Recording` (the data the replay viewer and ``finken video``
+use), and :func:`replay_commands` feeds its commands through a fresh simulation.
+
+What a row is
+    The row of finken *i* at step *k* holds the simulation as it is **after control
+    step k** (``time = k · control_dt``): position, orientation, velocity, and the
+    five readings of that state with what they hit. These readings are exactly what
+    the behaviour reads at the start of step k + 1. ``cmd_*`` are the commands
+    **applied during step k** (what the controller set at its start). Step 0 is the
+    state the recording started from (written by the Recorder's constructor); its
+    commands are the simulation's commands at that moment (for a finken just added:
+    pitch 0, roll 0, its yaw, throttle 0).
+
+    A finken added after step k (as ``finken run --add-every`` does) first appears
+    in step k's rows, at rest where it was placed, with its initial commands —
+    which is why :meth:`Recorder.record` must be called after any finkens of that
+    step were added. That first row is what :func:`replay_commands` spawns it from.
+
+Columns (flat, typed; one row per finken per step, rows of a step in id order)
+    ``step`` int32, ``time`` float64 (s), ``id`` int32,
+    ``x y z`` (m, world), ``vx vy vz`` (m/s, world), ``qw qx qy qz`` (body → world),
+    ``pitch roll yaw`` (degrees, :mod:`finken.frames`),
+    ``cmd_pitch cmd_roll cmd_yaw`` (degrees) ``cmd_throttle`` (percent), all float64;
+    ``front back left right bottom`` float64 (m; **NaN = nothing detected**, a float
+    NaN, not a null); per sensor ``<name>_hit`` int8 (:data:`HIT_CODES`: 0 nothing,
+    1 floor, 2 wall, 3 finken) and ``<name>_hit_id`` int32 (the other finken's id,
+    the wall's index 0–3 for −x, +x, −y, +y, or −1).
+
+File metadata (key/value pairs of the Arrow schema, all strings)
+    ``finken.version``, ``finken.seed``, ``finken.scene`` (JSON of the Scene's room
+    fields), ``finken.config`` (JSON of ``config_to_dict(config)``, or ``null``),
+    ``finken.control_dt``, ``finken.physics_dt``, ``finken.scene_name``,
+    ``finken.airframe`` (JSON of the airframe's fields), ``finken.hit_codes``
+    (JSON of :data:`HIT_CODES`), ``finken.format`` (this layout's version). When
+    the file is closed, ``finken.status`` (``complete`` or ``interrupted``) and
+    ``finken.steps`` are added to the Parquet footer (``pq.read_metadata``).
+
+Files are never half-written under their real name: rows go to ``<path>.partial``
+in row groups of whole steps, and :meth:`Recorder.close` writes the footer and
+renames it. On KeyboardInterrupt (a ``with`` block, or ``finken run`` interrupted)
+what was recorded is **kept**: the file is closed as a valid recording with
+``finken.status = interrupted``. On any other exception in a ``with`` block the
+partial file is removed and an existing file at ``path`` is left untouched. A
+process killed outright leaves only ``<path>.partial`` (the next recording to the
+same path replaces it). An existing ``path`` is refused unless ``force=True``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from . import __version__
+from .airframe import Airframe, PIDGains
+from .errors import FinkenError
+from .frames import SENSOR_NAMES, quat_from_euler
+from .scene import Scene
+from .sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_NONE, HIT_WALL
+from .simulation import Simulation
+
+__all__ = [
+    "COLUMNS",
+    "FORMAT_VERSION",
+    "HIT_CODES",
+    "SCHEMA",
+    "Frame",
+    "Recorder",
+    "Recording",
+    "RecordingMetadata",
+    "load_recording",
+    "replay_commands",
+    "replay_steps",
+]
+
+#: Version of this file layout (``finken.format``).
+FORMAT_VERSION = 1
+#: The ``<sensor>_hit`` codes (int8) and what they mean.
+HIT_CODES = {HIT_NONE: "none", HIT_FLOOR: "floor", HIT_WALL: "wall", HIT_FINKEN: "finken"}
+
+_F64, _I32, _I8 = pa.float64(), pa.int32(), pa.int8()
+#: float64 columns in the order of the recorder's buffer.
+_FLOAT_COLUMNS = (
+    ["time", "x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "pitch", "roll", "yaw"]
+    + ["cmd_pitch", "cmd_roll", "cmd_yaw", "cmd_throttle"]
+    + list(SENSOR_NAMES)
+)
+#: int32 columns in the order of the recorder's buffer.
+_INT_COLUMNS = ["step", "id"] + [f"{name}_hit_id" for name in SENSOR_NAMES]
+_KIND_COLUMNS = [f"{name}_hit" for name in SENSOR_NAMES]
+
+_fields = [("step", _I32), ("time", _F64), ("id", _I32)]
+_fields += [(name, _F64) for name in _FLOAT_COLUMNS[1:]]
+for _name in SENSOR_NAMES:
+    _fields += [(f"{_name}_hit", _I8), (f"{_name}_hit_id", _I32)]
+#: The schema of a recording (without its metadata).
+SCHEMA = pa.schema(_fields)
+COLUMNS = tuple(SCHEMA.names)
+
+_REQUIRED_KEYS = ("finken.version", "finken.seed", "finken.scene", "finken.control_dt", "finken.physics_dt")
+#: Rows buffered before a row group is written (always whole steps).
+DEFAULT_ROWS_PER_GROUP = 65536
+
+
+def _scene_fields(scene: Scene) -> dict[str, Any]:
+    """The Scene's room fields as JSON-ready data (no finkens, no floor texture)."""
+    return {
+        "room_size": list(scene.room_size),
+        "wall_height": scene.wall_height,
+        "wall_thickness": scene.wall_thickness,
+        "floor_size": list(scene.floor_size),
+    }
+
+
+def _airframe_from_dict(data: dict[str, Any]) -> Airframe:
+    kwargs = dict(data)
+    for key in ("pitch_pid", "roll_pid", "yaw_pid"):
+        if isinstance(kwargs.get(key), dict):
+            kwargs[key] = PIDGains(**kwargs[key])
+    if "body_size" in kwargs:
+        kwargs["body_size"] = tuple(kwargs["body_size"])
+    return Airframe(**kwargs)
+
+
+# ===================================================================== writing
+class Recorder:
+    """Write a simulation's steps to a Parquet recording (see the module's docstring).
+
+    The constructor checks ``path``, opens ``<path>.partial`` and records the
+    simulation's current state as the first step (normally step 0). Then call
+    :meth:`record` once after each control step (after any finkens were added that
+    step) and :meth:`close` at the end; or use it as a context manager.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        sim: Simulation,
+        config: Any = None,
+        scene_name: str = "swarm",
+        force: bool = False,
+        *,
+        rows_per_group: int = DEFAULT_ROWS_PER_GROUP,
+    ) -> None:
+        self.path = Path(path)
+        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.rows_per_group = max(1, int(rows_per_group))
+        self.rows = 0
+        self.steps = 0
+        self._last_step: int | None = None
+        self._buffer: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._buffered = 0
+        self._writer: pq.ParquetWriter | None = None
+        self._closed = False
+        if self.path.is_dir():
+            raise FinkenError(f"recording {self.path} is a directory; give a file name such as run.parquet")
+        if self.path.exists() and not force:
+            raise FinkenError(f"recording {self.path} already exists; pass --force to overwrite it")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise FinkenError(f"cannot create the directory of recording {self.path}: "
+                              f"{error.strerror or error}") from None
+        self.metadata = self._metadata(sim, config, scene_name)
+        try:
+            # zstd with BYTE_STREAM_SPLIT for the floats: ~20 % smaller than plain zstd
+            self._writer = pq.ParquetWriter(str(self.partial), SCHEMA.with_metadata(self.metadata),
+                                            compression="zstd", use_byte_stream_split=list(_FLOAT_COLUMNS),
+                                            use_dictionary=_INT_COLUMNS + _KIND_COLUMNS)
+        except (OSError, pa.ArrowException) as error:
+            raise FinkenError(f"cannot write recording {self.path}: {error}") from None
+        self.record(sim)
+
+    @staticmethod
+    def _metadata(sim: Simulation, config: Any, scene_name: str) -> dict[str, str]:
+        if config is not None:
+            from .swarm.config import config_to_dict
+
+            config_json = json.dumps(config_to_dict(config))
+        else:
+            config_json = "null"
+        return {
+            "finken.format": str(FORMAT_VERSION),
+            "finken.version": __version__,
+            "finken.seed": str(sim.seed),
+            "finken.scene": json.dumps(_scene_fields(sim.scene)),
+            "finken.config": config_json,
+            "finken.control_dt": repr(sim.control_dt),
+            "finken.physics_dt": repr(float(sim.world.physics_dt)),
+            "finken.scene_name": str(scene_name),
+            "finken.airframe": json.dumps(dataclasses.asdict(sim.airframe)),
+            "finken.hit_codes": json.dumps({str(k): v for k, v in HIT_CODES.items()}),
+        }
+
+    # ----------------------------------------------------------------- rows
+    def record(self, sim: Simulation) -> None:
+        """Append the rows of the simulation's current step (one per finken, vectorized)."""
+        if self._closed:
+            raise FinkenError(f"recording {self.path} is already closed")
+        step = int(sim.steps)
+        if self._last_step is not None and step <= self._last_step:
+            raise FinkenError(f"step {step} is already in recording {self.path}: call record(sim) "
+                              "once after each control step")
+        state, readings, commands = sim.state, sim.sense(), sim.commands
+        n = len(state.ids)
+        floats = np.empty((len(_FLOAT_COLUMNS), n))
+        floats[0] = sim.time
+        floats[1:4] = state.positions.T
+        floats[4:7] = state.velocities.T
+        floats[7:11] = state.quaternions.T
+        floats[11], floats[12], floats[13] = state.pitch, state.roll, state.yaw
+        floats[14:18] = commands.T
+        floats[18:23] = readings.distances.T
+        ints = np.empty((len(_INT_COLUMNS), n), dtype=np.int32)
+        ints[0] = step
+        ints[1] = state.ids
+        ints[2:7] = readings.hit_id.T
+        kinds = np.ascontiguousarray(readings.kind.T, dtype=np.int8)
+        self._buffer.append((floats, ints, kinds))
+        self._buffered += n
+        self.rows += n
+        self.steps += 1
+        self._last_step = step
+        if self._buffered >= self.rows_per_group:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered steps as one row group."""
+        if not self._buffer or self._writer is None:
+            return
+        floats = np.concatenate([b[0] for b in self._buffer], axis=1)
+        ints = np.concatenate([b[1] for b in self._buffer], axis=1)
+        kinds = np.concatenate([b[2] for b in self._buffer], axis=1)
+        self._buffer.clear()
+        self._buffered = 0
+        columns: dict[str, np.ndarray] = {name: floats[k] for k, name in enumerate(_FLOAT_COLUMNS)}
+        columns.update({name: ints[k] for k, name in enumerate(_INT_COLUMNS)})
+        columns.update({name: kinds[k] for k, name in enumerate(_KIND_COLUMNS)})
+        batch = pa.RecordBatch.from_arrays([pa.array(columns[name], type=field.type) for name, field
+                                            in zip(COLUMNS, SCHEMA)], schema=SCHEMA.with_metadata(self.metadata))
+        try:
+            self._writer.write_batch(batch, row_group_size=len(batch))
+        except (OSError, pa.ArrowException) as error:
+            raise FinkenError(f"cannot write recording {self.path}: {error}") from None
+
+    # ---------------------------------------------------------------- finish
+    def close(self, interrupted: bool = False) -> Path:
+        """Write the last rows and the footer, then move the file to ``path``; returns it.
+
+        ``interrupted=True`` marks the file ``finken.status = interrupted`` (the run
+        stopped early; the rows are valid up to the last recorded step).
+        """
+        if self._closed:
+            return self.path
+        self._closed = True
+        try:
+            self.flush()
+            self._writer.add_key_value_metadata({
+                "finken.status": "interrupted" if interrupted else "complete",
+                "finken.steps": str(self.steps),
+            })
+            self._writer.close()
+            os.replace(self.partial, self.path)
+        except (OSError, pa.ArrowException) as error:
+            self.partial.unlink(missing_ok=True)
+            raise FinkenError(f"cannot write recording {self.path}: {getattr(error, 'strerror', None) or error}") \
+                from None
+        return self.path
+
+    def abort(self) -> None:
+        """Stop without keeping anything: remove ``<path>.partial``; ``path`` is untouched."""
+        if self._closed:
+            return
+        self._closed = True
+        self._buffer.clear()
+        try:
+            if self._writer is not None:
+                self._writer.close()
+        except (OSError, pa.ArrowException):
+            pass
+        self.partial.unlink(missing_ok=True)
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        if exc_type is None:
+            self.close()
+        elif issubclass(exc_type, KeyboardInterrupt):
+            self.close(interrupted=True)
+        else:
+            self.abort()
+
+
+# ===================================================================== reading
+@dataclass(frozen=True)
+class RecordingMetadata:
+    """The parsed ``finken.*`` metadata of a recording."""
+
+    version: str
+    seed: int
+    scene_name: str
+    scene: dict[str, Any]  # room fields: room_size, wall_height, wall_thickness, floor_size
+    config: dict[str, Any] | None  # config_to_dict(config), or None
+    control_dt: float
+    physics_dt: float
+    airframe: dict[str, Any] | None
+    status: str  # "complete", "interrupted", or "unknown" (no footer entry)
+    format: int
+    raw: dict[str, str]  # every key/value of the file, decoded
+
+
+@dataclass(frozen=True)
+class Frame:
+    """The rows of one step: one entry per finken, in id order (read-only views)."""
+
+    index: int  # frame index k (0 … len(recording) − 1)
+    step: int
+    time: float
+    ids: np.ndarray  # (n,) int32
+    positions: np.ndarray  # (n, 3) m
+    velocities: np.ndarray  # (n, 3) m/s
+    quaternions: np.ndarray  # (n, 4) w, x, y, z
+    orientation: np.ndarray  # (n, 3) pitch, roll, yaw (degrees)
+    commands: np.ndarray  # (n, 4) pitch, roll, yaw (degrees), throttle (percent)
+    distances: np.ndarray  # (n, 5) front, back, left, right, bottom; NaN = nothing detected
+    hits: np.ndarray  # (n, 5) int8 HIT_CODES
+    hit_ids: np.ndarray  # (n, 5) int32: other finken's id, wall index, or −1
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+_GROUPS = {
+    "positions": ("x", "y", "z"),
+    "velocities": ("vx", "vy", "vz"),
+    "quaternions": ("qw", "qx", "qy", "qz"),
+    "orientation": ("pitch", "roll", "yaw"),
+    "commands": ("cmd_pitch", "cmd_roll", "cmd_yaw", "cmd_throttle"),
+    "distances": tuple(SENSOR_NAMES),
+    "hits": tuple(_KIND_COLUMNS),
+    "hit_ids": tuple(f"{name}_hit_id" for name in SENSOR_NAMES),
+}
+
+
+class Recording:
+    """A loaded recording: the table, its metadata and fast per-step access.
+
+    The step boundaries are found once (rows are stored step by step); ``frame(k)``
+    then slices whole-recording arrays, built once per group on first use, so it
+    costs O(1) whatever the size.
+    """
+
+    def __init__(self, table: pa.Table, metadata: RecordingMetadata, path: Path | None = None) -> None:
+        self.table = table
+        self.metadata = metadata
+        self.path = path
+        self._cache: dict[str, np.ndarray] = {}
+        step = self._numpy("step")
+        if len(step) and np.any(step[1:] < step[:-1]):  # not written by a Recorder: sort once
+            self.table = table.take(pa.array(np.lexsort((self._numpy("id"), step))))
+            self._cache.clear()
+            step = self._numpy("step")
+        starts = np.flatnonzero(np.r_[True, step[1:] != step[:-1]]) if len(step) else np.zeros(0, dtype=np.int64)
+        self._starts = starts
+        self._ends = np.r_[starts[1:], len(step)].astype(np.int64)
+        self.steps = step[starts].astype(np.int64)
+        self.times = self._numpy("time")[starts]
+        self.counts = self._ends - self._starts
+        self.steps.setflags(write=False)
+        self.times.setflags(write=False)
+        self.counts.setflags(write=False)
+
+    def _numpy(self, name: str) -> np.ndarray:
+        cache = self._cache
+        if name not in cache:
+            array = self.table.column(name).to_numpy()
+            array.setflags(write=False)
+            cache[name] = array
+        return cache[name]
+
+    def _group(self, name: str) -> np.ndarray:
+        key = "group:" + name
+        cache = self._cache
+        if key not in cache:
+            array = np.column_stack([self._numpy(c) for c in _GROUPS[name]])
+            array.setflags(write=False)
+            cache[key] = array
+        return cache[key]
+
+    # --------------------------------------------------------------- overview
+    def __len__(self) -> int:
+        """Number of frames (recorded steps)."""
+        return len(self.steps)
+
+    @cached_property
+    def finken_ids(self) -> np.ndarray:
+        """Every finken id that appears, sorted."""
+        ids = np.unique(self._numpy("id"))
+        ids.setflags(write=False)
+        return ids
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first frame to the last (0 for one frame)."""
+        return float(self.times[-1] - self.times[0]) if len(self.times) else 0.0
+
+    @property
+    def max_finkens(self) -> int:
+        """The most finkens in any one frame."""
+        return int(self.counts.max()) if len(self.counts) else 0
+
+    @property
+    def control_dt(self) -> float:
+        return self.metadata.control_dt
+
+    @cached_property
+    def scene(self) -> Scene:
+        """The recorded room as a :class:`~finken.scene.Scene` (without finkens)."""
+        fields = self.metadata.scene
+        return Scene(room_size=tuple(fields["room_size"]), wall_height=fields["wall_height"],
+                     wall_thickness=fields["wall_thickness"], floor_size=tuple(fields["floor_size"]))
+
+    @cached_property
+    def airframe(self) -> Airframe:
+        data = self.metadata.airframe
+        return _airframe_from_dict(data) if data else Airframe()
+
+    @property
+    def config(self):
+        """The recorded swarm configuration as a SwarmConfig, or None."""
+        if self.metadata.config is None:
+            return None
+        from .swarm.config import prepare_config
+
+        return prepare_config(self.metadata.config)
+
+    # ----------------------------------------------------------------- frames
+    def frame(self, k: int) -> Frame:
+        """The rows of frame ``k`` (negative counts from the end)."""
+        count = len(self)
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise FinkenError(f"frame index {k!r} must be an integer")
+        if not -count <= k < count:
+            raise FinkenError(f"frame {k} is outside the recording (it has {count} frames: 0 … {count - 1})")
+        k = int(k) % count
+        a, b = int(self._starts[k]), int(self._ends[k])
+        return Frame(
+            index=k,
+            step=int(self.steps[k]),
+            time=float(self.times[k]),
+            ids=self._numpy("id")[a:b],
+            **{name: self._group(name)[a:b] for name in _GROUPS},
+        )
+
+    def frames(self) -> Iterator[Frame]:
+        for k in range(len(self)):
+            yield self.frame(k)
+
+    def index_at(self, time: float) -> int:
+        """The last frame at or before ``time`` (clipped to the first and the last frame)."""
+        k = int(np.searchsorted(self.times, float(time) + 1e-9, side="right")) - 1
+        return min(max(k, 0), len(self) - 1)
+
+    def track(self, finken_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """One finken's frame indices (m,) and positions (m, 3) over the recording."""
+        rows = np.flatnonzero(self._numpy("id") == finken_id)
+        frames = np.searchsorted(self._starts, rows, side="right") - 1
+        return frames, self._group("positions")[rows]
+
+    def __repr__(self) -> str:
+        where = f" {self.path}" if self.path else ""
+        return (f"<Recording{where}: {len(self)} frames, {self.duration:g} s, "
+                f"{len(self.finken_ids)} finkens, seed {self.metadata.seed}>")
+
+
+def _parse_metadata(kv: dict[bytes, bytes], path: Path) -> RecordingMetadata:
+    raw = {k.decode("utf-8", "replace"): v.decode("utf-8", "replace") for k, v in kv.items()}
+    missing = [key for key in _REQUIRED_KEYS if key not in raw]
+    if missing:
+        raise FinkenError(f"{path} is a Parquet file but not a finken recording "
+                          f"(no {', '.join(missing)} in its metadata)")
+    try:
+        scene = json.loads(raw["finken.scene"])
+        config = json.loads(raw.get("finken.config", "null"))
+        airframe = json.loads(raw["finken.airframe"]) if "finken.airframe" in raw else None
+        for key in ("room_size", "wall_height", "wall_thickness", "floor_size"):
+            scene[key]
+        control_dt, physics_dt = float(raw["finken.control_dt"]), float(raw["finken.physics_dt"])
+        seed = int(raw["finken.seed"])
+    except (ValueError, KeyError, TypeError) as error:
+        raise FinkenError(f"recording {path} has damaged finken metadata: {error}") from None
+    return RecordingMetadata(
+        version=raw["finken.version"], seed=seed, scene_name=raw.get("finken.scene_name", "swarm"),
+        scene=scene, config=config, control_dt=control_dt, physics_dt=physics_dt, airframe=airframe,
+        status=raw.get("finken.status", "unknown"), format=int(raw.get("finken.format", "1") or 1), raw=raw,
+    )
+
+
+def load_recording(path: str | os.PathLike[str]) -> Recording:
+    """Read a recording; a FinkenError naming the file if it is missing, not Parquet,
+    damaged, or a Parquet file that is not a finken recording."""
+    path = Path(path)
+    if not path.exists():
+        partial = path.with_name(path.name + ".partial")
+        hint = f" (there is {partial}: a recording that never finished)" if partial.exists() else ""
+        raise FinkenError(f"recording {path} does not exist{hint}")
+    if path.is_dir():
+        raise FinkenError(f"recording {path} is a directory, not a Parquet file")
+    try:
+        file = pq.ParquetFile(path, memory_map=True)
+    except (pa.ArrowException, OSError) as error:
+        raise FinkenError(f"{path} is not a Parquet file, or it is damaged ({error})") from None
+    metadata = _parse_metadata(dict(file.metadata.metadata or {}), path)
+    names = set(file.schema_arrow.names)
+    missing = [name for name in COLUMNS if name not in names]
+    if missing:
+        more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+        raise FinkenError(f"recording {path} lacks the column{'s' if len(missing) > 1 else ''} "
+                          f"{', '.join(missing[:3])}{more}")
+    try:
+        table = file.read(columns=list(COLUMNS))
+        if table.schema.remove_metadata() != SCHEMA:
+            table = table.cast(SCHEMA)
+    except (pa.ArrowException, OSError) as error:
+        raise FinkenError(f"recording {path} is damaged or has columns of the wrong type ({error})") from None
+    if table.num_rows == 0:
+        raise FinkenError(f"recording {path} has no rows")
+    return Recording(table, metadata, path)
+
+
+# ===================================================================== replay
+def _spawn_yaw(frame: Frame, row: int) -> float:
+    """The yaw a finken was added with, exactly when its first row is at rest.
+
+    ``add_finken`` stores the yaw as the yaw command, so the first row's ``cmd_yaw``
+    is the spawn yaw bit for bit; the Euler yaw (computed back from the quaternion)
+    is the fallback.
+    """
+    q = frame.quaternions[row]
+    for yaw in (frame.commands[row, 2], frame.orientation[row, 2]):
+        if np.array_equal(quat_from_euler(0.0, 0.0, yaw), q):
+            return float(yaw)
+    return float(frame.orientation[row, 2])
+
+
+def replay_steps(recording: Recording) -> Iterator[tuple[int, Simulation]]:
+    """Replay the recorded commands; yields ``(k, sim)`` once the sim shows frame k.
+
+    A fresh simulation with the recorded seed, room, airframe and timing; finkens are
+    added (``sim.add_finken``, in id order) at their first recorded position and yaw
+    in the frame where they first appear, removed before the step in which they are
+    gone, and every finken that flies during step k gets frame k's commands. No
+    behaviour runs. With the recording's semantics (module docstring) the replayed
+    state equals the recorded one bit for bit.
+    """
+    meta = recording.metadata
+    if len(recording) > 1 and np.any(np.diff(recording.steps) != 1):
+        gap = int(np.flatnonzero(np.diff(recording.steps) != 1)[0])
+        raise FinkenError(f"recording {recording.path} skips from step {recording.steps[gap]} to "
+                          f"{recording.steps[gap + 1]}: the commands in between are unknown")
+    sim = Simulation(recording.scene, seed=meta.seed, control_dt=meta.control_dt, physics_dt=meta.physics_dt,
+                     airframe=recording.airframe)
+    ids: dict[int, int] = {}  # recorded id → replay id (both increase together)
+
+    def spawn(frame: Frame, rows: np.ndarray) -> None:
+        for row in rows:
+            ids[int(frame.ids[row])] = sim.add_finken(frame.positions[row], _spawn_yaw(frame, row))
+
+    first = recording.frame(0)
+    spawn(first, np.arange(len(first)))
+    yield 0, sim
+    previous = first
+    for k in range(1, len(recording)):
+        frame = recording.frame(k)
+        for gone in np.setdiff1d(previous.ids, frame.ids):
+            sim.remove_finken(ids.pop(int(gone)))
+        flying = np.isin(frame.ids, previous.ids)
+        if flying.any():
+            c = frame.commands[flying]
+            sim.set_commands(pitch=c[:, 0], roll=c[:, 1], yaw=c[:, 2], throttle=c[:, 3])
+        sim.step()
+        spawn(frame, np.flatnonzero(~flying))
+        previous = frame
+        yield k, sim
+
+
+def replay_commands(recording: Recording) -> Simulation:
+    """Feed a recording's commands through a fresh simulation; returns it at the last frame.
+
+    See :func:`replay_steps` (which yields the simulation after every frame).
+    """
+    sim = None
+    for _, sim in replay_steps(recording):
+        pass
+    return sim
+
