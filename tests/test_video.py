@@ -46,15 +46,17 @@ def test_renders_every_frame_and_frames_are_not_blank(one_second, tmp_path):
 
 
 def test_finkens_are_drawn_in_their_colours(one_second):
-    renderer = FrameRenderer(one_second, WIDTH, HEIGHT)
+    renderer = FrameRenderer(one_second, 640, 360)
     try:
         image = renderer.render(0).astype(int)
     finally:
         renderer.close()
-    for colour in PALETTE[:2]:  # ids 0 and 1
-        target = np.round(colour * 255)
-        close = np.abs(image - target).sum(axis=-1) < 90
-        assert close.sum() >= 3, f"no pixels of colour {target}"
+
+    def pixels_of(colour):
+        return int((np.abs(image - np.round(colour * 255)).sum(axis=-1) < 90).sum())
+
+    assert pixels_of(PALETTE[0]) >= 4 and pixels_of(PALETTE[1]) >= 4  # ids 0 and 1
+    assert pixels_of(PALETTE[2]) == 0  # there is no finken 2
 
 
 def test_fps_resamples_and_existing_video_is_refused(one_second, tmp_path):

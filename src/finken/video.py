@@ -5,12 +5,15 @@ and ``floor_size``, the same boxes the physics uses) together with one *mocap* b
 per finken slot (as many as the most finkens in any frame). Each frame sets all
 slots' ``mocap_pos``/``mocap_quat`` from the frame's arrays at once and lets
 MuJoCo build the scene, so there is no Python loop over finkens. A finken is drawn
-at its true size: a body box and four rotor discs at the airframe's rotor
-positions in its colour (by id), two dark arms, a white dot on its front (body
-−x), and a grey disc on the floor beneath it (a cheap height cue instead of
-shadows; shadows, multisampling and a skybox each cost 1–3× a whole frame in
-software rendering, so all three are off: ~35 ms a frame at 960 × 540). Slots
-without a finken are parked below the floor.
+at its true size as a cross in its colour (by id) from rotor rim to rotor rim
+over the airframe's rotor positions, a dark body box, a white mark on its front
+(body −x), and a grey disc on the floor beneath it (a cheap height cue instead of
+shadows). Software rendering pays per draw call and per triangle, so a finken is
+five simple geoms, curved geoms are coarse, and shadows, multisampling and a
+skybox (each 1–3× a whole frame) are off: ~20 ms a frame at 960 × 540 for a few
+finkens, ~35 ms with 1000. In rooms larger than the original 15 m one finkens are
+drawn enlarged in proportion (:func:`finken_scale`, shown in the frame's label), or
+they would be a pixel wide. Slots without a finken are parked below the floor.
 
 Rendering is offscreen: ``MUJOCO_GL`` is set to ``egl`` (Mesa's software EGL
 works without a GPU or display) or ``osmesa`` when it is unset. Frames go to
@@ -30,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .errors import FinkenError
+from .scene import ORIGINAL_FLOOR_SIZE
 from .recording import Recording, load_recording
 
 __all__ = ["render_video", "select_gl_backend"]
@@ -76,6 +80,12 @@ def _num(*values: float) -> str:
     return " ".join(f"{float(v):.9g}" for v in values)
 
 
+def finken_scale(scene) -> float:
+    """How much larger than life finkens are drawn: 1 up to the original 15 m room,
+    then in proportion to the room, so they cover as many pixels as there."""
+    return max(1.0, max(scene.floor_size) / ORIGINAL_FLOOR_SIZE[0])
+
+
 def render_model_xml(recording: Recording, width: int, height: int, slots: int) -> str:
     """MJCF of the recorded room plus ``slots`` mocap finkens, for rendering only."""
     scene, airframe = recording.scene, recording.airframe
@@ -86,20 +96,21 @@ def render_model_xml(recording: Recording, width: int, height: int, slots: int) 
         for k, (l, h) in enumerate(zip(lo, hi))
     )
     rotors = airframe.rotor_positions
-    arm = float(np.linalg.norm(rotors[0, :2]))
-    side, body_h = airframe.body_size
-    disc = max(airframe.rotor_radius * 2.0, 0.04)
-    # the body box and the rotor discs come first in each body: they take the finken's colour
-    parts = [f'<geom type="box" size="{_num(side / 2, side / 2, body_h / 2)}" rgba="0.5 0.5 0.5 1"/>']
-    for r in rotors:
-        parts.append(f'<geom type="cylinder" pos="{_num(r[0], r[1], 0.01)}" size="{_num(disc, 0.004)}" '
-                     'rgba="0.5 0.5 0.5 0.8"/>')
-    for a, b in ((0, 2), (1, 3)):
-        parts.append(f'<geom type="capsule" fromto="{_num(*rotors[a])} {_num(*rotors[b])}" size="0.008" '
-                     'rgba="0.15 0.15 0.15 1"/>')
-    parts.append(f'<geom type="sphere" pos="{_num(-side / 2 - 0.02, 0, 0)}" size="0.02" rgba="1 1 1 1"/>')
+    z = finken_scale(scene)
+    arm = float(np.linalg.norm(rotors[0, :2]))  # centre to rotor centre
+    side, body_h = airframe.body_size[0] * z, airframe.body_size[1] * z
+    reach = (arm + airframe.rotor_radius) * z  # the cross ends at the rotors' rims
+    # Few, simple geoms per finken: software OpenGL pays per draw call and per triangle.
+    # The two arms of the cross (as wide as a rotor) come first in each body: they take
+    # the finken's colour.
+    angles = [float(np.degrees(np.arctan2(r[1], r[0]))) for r in rotors[:2]]
+    parts = [f'<geom type="box" euler="0 0 {_num(a)}" size="{_num(reach, airframe.rotor_radius * z, 0.006 * z)}" '
+             'rgba="0.5 0.5 0.5 1"/>' for a in angles]
+    parts.append(f'<geom type="box" size="{_num(side / 2, side / 2, body_h / 2)}" rgba="0.15 0.15 0.15 1"/>')
+    parts.append(f'<geom type="box" pos="{_num(-side / 2 - 0.012 * z, 0, 0.004 * z)}" '
+                 f'size="{_num(0.014 * z, 0.014 * z, 0.008 * z)}" rgba="1 1 1 1"/>')  # front (body −x)
     finken = "".join(parts)
-    shadow = f'<geom type="cylinder" size="{_num(arm + disc, 0.001)}" rgba="0 0 0 0.25"/>'
+    shadow = f'<geom type="cylinder" size="{_num(reach * 0.8, 0.001)}" rgba="0.50 0.50 0.50 1"/>'
     bodies = "\n".join(
         f'<body name="f{k}" mocap="true" pos="{_num(k, 0, _PARK_DEPTH)}">{finken}</body>'
         f'<body name="s{k}" mocap="true" pos="{_num(k, 0, _PARK_DEPTH)}">{shadow}</body>'
@@ -111,7 +122,7 @@ def render_model_xml(recording: Recording, width: int, height: int, slots: int) 
     <global offwidth="{width}" offheight="{height}"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.55 0.55 0.55" specular="0.1 0.1 0.1"/>
     <map znear="0.01" zfar="{_num(50 * extent)}"/>
-    <quality shadowsize="0" offsamples="0"/>
+    <quality shadowsize="0" offsamples="0" numslices="8" numstacks="3" numquads="1"/>
   </visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" width="256" height="256"
@@ -145,7 +156,7 @@ class FrameRenderer:
         self._mocap_finken = self.model.body_mocapid[self._finken_bodies]
         self._mocap_shadow = self.model.body_mocapid[[self.model.body(f"s{k}").id for k in range(self.slots)]]
         first = self.model.body_geomadr[self._finken_bodies]
-        self._coloured_geoms = first[:, None] + np.arange(5)  # body box and four rotor discs
+        self._coloured_geoms = first[:, None] + np.arange(2)  # the two arms of the cross
         self._parked = np.column_stack([np.arange(self.slots, dtype=float), np.zeros(self.slots),
                                         np.full(self.slots, _PARK_DEPTH)])
         try:
@@ -208,9 +219,8 @@ class FrameRenderer:
         shadow = pos.copy()
         shadow[:n, 2] = 0.002
         self.data.mocap_pos[self._mocap_shadow] = shadow
-        colours = np.ones((self.slots, 5, 4))
+        colours = np.ones((self.slots, 2, 4))
         colours[:n, :, :3] = PALETTE[frame.ids % len(PALETTE)][:, None, :]
-        colours[:, 1:, 3] = 0.8
         self.model.geom_rgba[self._coloured_geoms] = colours
         mujoco.mj_kinematics(self.model, self.data)
         self.renderer.update_scene(self.data, camera=self.camera)
@@ -284,6 +294,8 @@ def render_video(
     if not out.parent.is_dir():
         raise FinkenError(f"cannot write video {out}: directory {out.parent} does not exist")
     indices, rate = frame_indices(recording, fps)
+    scale = finken_scale(recording.scene)
+    enlarged = f" (drawn {scale:.1f}x life size)" if scale > 1 else ""
     partial = out.with_name(f".{out.stem}.partial{out.suffix}")
     renderer = FrameRenderer(recording, width, height)
     bar = tqdm(total=len(indices), desc="video", unit="frame", file=sys.stderr, disable=not progress,
@@ -294,7 +306,7 @@ def render_video(
                                     pixelformat="yuv420p", quality=7, macro_block_size=2, ffmpeg_log_level="error")
         for k in indices:
             image = renderer.render(int(k))
-            label = f"t = {recording.times[k]:6.2f} s   {recording.counts[k]} finkens"
+            label = f"t = {recording.times[k]:6.2f} s   {recording.counts[k]} finkens{enlarged}"
             writer.append_data(_label(image, label))
             bar.update()
         writer.close()
