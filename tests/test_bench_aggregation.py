@@ -8,6 +8,6 @@ def test_a_seed_reports_aggregation_collisions_and_neighbour_distances():
     assert row["seed"] == 3
     assert 0.0 <= row["aggregated_share"] <= 1.0
     assert row["aggregated_ever"] == (row["aggregated_first_s"] is not None)
-    # four finkens, 2 s after settling at 10 s: 40 steps × 4 distances
-    assert len(row["nn_distances"]) == 4 * 40
+    # four finkens, 2 s after settling at 10 s: 40 (or 41, by rounding of t) steps × 4 distances
+    assert len(row["nn_distances"]) in (4 * 40, 4 * 41)
     assert min(row["nn_distances"]) > 0.26  # no two collision spheres overlap
