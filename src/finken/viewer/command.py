@@ -1,0 +1,60 @@
+"""``finken replay RECORDING``: show a recording (``finken run --record FILE``) in the live view."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from ..errors import FinkenError
+from .loop import SPEEDS
+from .server import DEFAULT_HOST, DEFAULT_PORT
+
+_SPEED_WORDS = {"max": None, "fast": None, **{f"{v:g}": v for v in SPEEDS.values() if v is not None}}
+
+
+def _speed(text: str):
+    if text in _SPEED_WORDS:
+        return _SPEED_WORDS[text]
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a speed (a factor such as 2, or max)") from None
+    if not math.isfinite(value) or not 0 < value <= 1000:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a factor in (0, 1000], or max")
+    return value
+
+
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"port {text!r} is not an integer") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"port {value} must be within 0–65535")
+    return value
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "replay", help="show a recording in the live view, with a time slider",
+        description="Serve the live 3D view of a recording (finken run --record FILE) with a time slider. "
+        "P pauses and resumes; Ctrl-C stops.")
+    parser.add_argument("recording", metavar="RECORDING", help="a recording (.parquet) written by finken run --record")
+    parser.add_argument("--host", default=DEFAULT_HOST,
+                        help=f"address to listen on (default {DEFAULT_HOST}: this machine only)")
+    parser.add_argument("--port", type=_port, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT})")
+    parser.add_argument("--speed", type=_speed, default=1.0, help="playback speed: a factor of real time, or max")
+    parser.add_argument("--quiet", action="store_true", help="no notes")
+    parser.set_defaults(func=run_replay)
+
+
+def run_replay(args) -> int:
+    path = Path(args.recording)
+    if not path.exists():
+        raise FinkenError(f"recording {path} does not exist")
+    try:
+        from .replay import serve_recording
+    except ImportError as error:  # viser or the recording module missing
+        raise FinkenError(f"finken replay needs {error.name}: {error}") from None
+    return 130 if serve_recording(path, args.host, args.port, speed=args.speed, quiet=args.quiet) else 0

@@ -1,0 +1,596 @@
+"""The live 3D view in the browser: a viser server drawing a :class:`SimulationRunner`.
+
+`viser <https://viser.studio>`_ serves its own web client (it ships inside the
+wheel: no JavaScript toolchain) and keeps the scene and GUI state on the server.
+:class:`LiveView` builds, once, the room (walls, floor, the landscape texture if the
+scene has one) and the control panel, then a drawing thread runs at ≤ ``fps``:
+
+* it reads the runner's newest :class:`~finken.viewer.loop.Snapshot` (never waits
+  for the simulation) and, if it changed, updates the **one batched mesh** that
+  holds every finken — positions, orientations and per-finken colours as three
+  array properties of one scene node, sent together in one websocket frame
+  (``server.atomic()``) — plus the sensor readings (one line-segment node) or
+  cones (one more batched mesh), the status line and, twice a second, the chart;
+* viser replaces a not-yet-sent update of the same property by the newer one, so a
+  browser that reads slowly gets fewer frames, never a backlog; each connected
+  browser has its own sender, and a new one gets the current state at once.
+
+Keys: SPACE and P are viser *commands* with hotkeys (``gui.add_command``): the
+client's own keyboard handler (Mantine's ``useHotkeys``, which ignores keys typed
+into text fields) triggers them, so no script is injected into the page. Ctrl/Cmd+K
+opens the command palette with the same commands.
+
+Security: the server binds to 127.0.0.1 unless told otherwise. Every message from a
+browser that reaches the simulation is checked here (:meth:`LiveView._check_update`:
+known element, only its ``value``, the right type, finite, inside the element's
+range or options) and again by the runner (the configuration's rules); anything
+else is dropped with one log line (rate-limited) and the simulation goes on. A
+browser's request to open a public share tunnel is refused, errors inside viser's
+message handlers become one log line each, and a connection that sends bytes that
+are not a viser message is closed with one log line.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import ipaddress
+import logging
+import math
+import numbers
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from ..frames import SENSOR_AXES_BODY, rotation_from_quat
+from ..sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_WALL
+from .loop import CRASHED, SETTLING, SPEEDS, STABLE, STATE_NAMES, TUNABLE, TURNING, SimulationRunner, Snapshot
+from .meshes import SIDE_SENSOR_QUATS, cone_mesh, finken_mesh, quat_multiply
+
+log = logging.getLogger("finken.viewer")
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8080
+DEFAULT_FPS = 30.0
+CHART_INTERVAL = 0.5  # seconds between chart updates
+SENSOR_MODES = ("readings", "cones", "off")
+
+#: Colours (RGB 0–255) of the finken states; the legend in the panel uses the same.
+STATE_COLOURS = np.zeros((4, 3), dtype=np.uint8)
+STATE_COLOURS[SETTLING] = (30, 90, 220)
+STATE_COLOURS[STABLE] = (0, 140, 50)
+STATE_COLOURS[TURNING] = (235, 135, 0)
+STATE_COLOURS[CRASHED] = (215, 20, 20)
+#: Reading lines by what the sensor hit (side sensors), and the bottom ray.
+HIT_COLOURS = {HIT_FINKEN: (200, 40, 200), HIT_WALL: (240, 120, 20), HIT_FLOOR: (120, 120, 120)}
+BOTTOM_COLOUR = (150, 150, 150)
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class _RateLimitedLog:
+    """At most ``per_second`` log lines a second; the rest are counted and reported."""
+
+    def __init__(self, per_second: int = 20) -> None:
+        self.per_second = per_second
+        self._window = 0.0
+        self._count = 0
+        self._suppressed = 0
+        self._lock = threading.Lock()
+
+    def warning(self, message: str, *args: Any) -> None:
+        with self._lock:
+            now = time.monotonic()
+            if now - self._window >= 1.0:
+                if self._suppressed:
+                    log.warning("finken viewer: %d more messages from browsers were ignored", self._suppressed)
+                self._window, self._count, self._suppressed = now, 0, 0
+            if self._count >= self.per_second:
+                self._suppressed += 1
+                return
+            self._count += 1
+        log.warning(message, *args)
+
+
+class _ConnectionErrorFilter(logging.Filter):
+    """Turns websockets' "connection handler failed" traceback into one log line."""
+
+    def __init__(self, limiter: _RateLimitedLog) -> None:
+        super().__init__()
+        self.limiter = limiter
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.getMessage() == "connection handler failed" and record.exc_info:
+            error = record.exc_info[1]
+            self.limiter.warning("finken viewer: closed a browser connection that sent a malformed message (%s: %s)",
+                                 type(error).__name__, str(error)[:200])
+            return False
+        return True
+
+
+class LiveView:
+    """A viser server showing ``runner``; see the module docs. ``start()`` begins drawing."""
+
+    def __init__(
+        self,
+        runner: SimulationRunner,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        *,
+        fps: float = DEFAULT_FPS,
+        sensors: str | None = None,
+        finken_scale: float = 2.0,
+        title: str = "finken",
+    ) -> None:
+        import viser
+
+        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and 0 < fps <= 240):
+            raise ValueError(f"fps = {fps!r} must be within (0, 240]")
+        if sensors is None:  # readings by default; off for big swarms (5 lines a finken)
+            sensors = "readings" if runner.latest().finken_count <= 200 else "off"
+        if sensors not in SENSOR_MODES:
+            raise ValueError(f"sensors = {sensors!r} must be one of {', '.join(SENSOR_MODES)}")
+        self.runner = runner
+        self.host = host
+        self.fps = float(fps)
+        self.sensors = sensors
+        self.title = title
+        self.finken_scale = float(finken_scale)
+        self._ignored = _RateLimitedLog()
+        self._inputs: dict[str, Any] = {}  # uuid → validator(value) -> problem or None
+        self._stop = threading.Event()
+        self._force = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._drawn_serial = -1
+        self._last_chart = -math.inf
+        self._cones = None
+        self.frames = 0  # frames drawn (finken updates queued)
+        self.draw_seconds = 0.0  # time spent drawing them (this thread)
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: we print the URL ourselves
+            self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        self._guard()
+        self.server.gui.configure_theme(control_width="large", dark_mode=False,
+                                        show_logo=False, show_share_button=False)
+        self._build_gui()
+        self._build_scene(runner.latest())
+        self.server.on_client_connect(lambda client: self._force.set())
+
+    # ------------------------------------------------------------------ life
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}"
+
+    def start(self) -> LiveView:
+        self._thread = threading.Thread(target=self._draw_loop, name="finken-view", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server.stop()
+        logging.getLogger("websockets.server").removeFilter(self._connection_filter)
+
+    def client_count(self) -> int:
+        return len(self.server.get_clients())
+
+    # --------------------------------------------------------------- the guard
+    def _guard(self) -> None:
+        """Validate browser messages before viser applies them; see the module docs."""
+        from viser import _messages as messages  # the message classes viser dispatches on
+
+        ws = self.server._websock_server  # viser's own message dispatcher (no public hook exists)
+        original = self.server.gui._handle_gui_updates
+        ws.unregister_handler(messages.GuiUpdateMessage, original)
+
+        async def checked_update(client_id: int, message: Any) -> None:
+            problem = self._check_update(message)
+            if problem is None and client_id not in self.server.get_clients():
+                problem = "an update before the browser finished connecting (no camera message yet)"
+            if problem is not None:
+                self._ignored.warning("finken viewer: ignored a message from browser %s: %s", client_id, problem)
+                return
+            await original(client_id, message)
+
+        ws.register_handler(messages.GuiUpdateMessage, checked_update)
+        for refused in (messages.ShareUrlRequest, messages.ShareUrlDisconnect):
+            if refused in ws._incoming_handlers:
+                ws.unregister_handler(refused)
+            ws.register_handler(refused, lambda client_id, message: self._ignored.warning(
+                "finken viewer: refused a share-tunnel request from browser %s (the view stays local)", client_id))
+
+        def on_error(loop, context: dict) -> None:
+            error = context.get("exception")
+            what = f"{type(error).__name__}: {error}" if error is not None else context.get("message", "?")
+            self._ignored.warning("finken viewer: ignored a message a handler could not use (%s)", str(what)[:200])
+
+        loop = self.server.get_event_loop()
+        loop.call_soon_threadsafe(loop.set_exception_handler, on_error)
+        self._connection_filter = _ConnectionErrorFilter(self._ignored)
+        logging.getLogger("websockets.server").addFilter(self._connection_filter)
+
+    def _check_update(self, message: Any) -> str | None:
+        uuid = getattr(message, "uuid", None)
+        updates = getattr(message, "updates", None)
+        if not isinstance(uuid, str) or uuid not in self._inputs:
+            return f"an update for an unknown element {str(uuid)[:40]!r}"
+        if not isinstance(updates, dict) or set(updates) != {"value"}:
+            keys = sorted(map(str, updates)) if isinstance(updates, dict) else type(updates).__name__
+            return f"an update of {keys} (only 'value' may change)"
+        return self._inputs[uuid](updates["value"])
+
+    def _register_input(self, handle: Any, validator) -> None:
+        self._inputs[handle._impl.uuid] = validator  # the element's id in viser's messages
+
+    # ------------------------------------------------------------------ scene
+    def _build_scene(self, snapshot: Snapshot) -> None:
+        scene = self.runner.scene
+        s = self.server.scene
+        s.world_axes.visible = False
+        s.configure_environment_map("city", environment_intensity=0.5)  # a preset shipped in the wheel
+        s.configure_default_lights(True, cast_shadow=False)  # shadows cost much in software WebGL
+        lo, hi = scene.wall_boxes()
+        fx, fy = scene.floor_size
+        s.add_box("/room/floor", color=(225, 225, 220), dimensions=(fx, fy, 0.02), position=(0.0, 0.0, -0.011),
+                  cast_shadow=False)
+        s.add_grid("/room/grid", width=fx, height=fy, cell_size=1.0, section_size=5.0, position=(0.0, 0.0, 0.001),
+                   cell_color=(190, 190, 185), section_color=(150, 150, 145), shadow_opacity=0.0)
+        texture = getattr(scene, "floor_texture", None)
+        if texture is not None:
+            grey = np.clip(np.asarray(texture.lightness) * 255.0, 0, 255).astype(np.uint8)
+            X, Y = texture.size
+            s.add_image("/room/landscape", np.repeat(grey[:, :, None], 3, axis=2), render_width=X, render_height=Y,
+                        format="png", position=(0.0, 0.0, 0.003), cast_shadow=False)
+        for k, name in enumerate(("wall-x", "wall+x", "wall-y", "wall+y")):
+            size, centre = hi[k] - lo[k], (hi[k] + lo[k]) / 2
+            s.add_box(f"/room/{name}", color=(205, 195, 175), dimensions=tuple(size), position=tuple(centre),
+                      opacity=0.55, cast_shadow=False)
+        vertices, faces = finken_mesh()
+        n = max(snapshot.finken_count, 1)
+        self._finkens = s.add_batched_meshes_simple(
+            "/finkens", vertices, faces,
+            batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), batched_positions=np.zeros((n, 3)),
+            batched_colors=np.tile(STATE_COLOURS[SETTLING], (n, 1)), batched_scales=np.full(n, self.finken_scale),
+            lod="off", flat_shading=True, cast_shadow=False, receive_shadow=False, visible=False,
+        )
+        self._readings = s.add_line_segments("/readings", np.zeros((1, 2, 3)), np.zeros((1, 2, 3), dtype=np.uint8),
+                                             thickness=2.0, thickness_units="screen", visible=False)
+        hx, hy = scene.half_extent
+        reach = float(max(hx, hy))
+        self.server.initial_camera.position = (0.0, -2.1 * reach, 1.5 * reach)
+        self.server.initial_camera.look_at = (0.0, 0.0, 0.8)
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    # -------------------------------------------------------------------- GUI
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        self._status = gui.add_markdown("starting …")
+        self._notice = gui.add_markdown(" ")
+        self._chart = gui.add_uplot(
+            data=(np.zeros(1), np.zeros(1), np.zeros(1)),
+            series=(
+                {"label": "t (s)"},
+                {"label": "SSE (m²)", "stroke": "#d9480f", "width": 2, "scale": "sse"},
+                {"label": "MSE (m²)", "stroke": "#1971c2", "width": 2, "scale": "mse"},
+            ),
+            scales={"x": {"time": False}, "sse": {"auto": True}, "mse": {"auto": True}},
+            axes=({}, {"scale": "sse", "label": "SSE"}, {"scale": "mse", "side": 1, "label": "MSE", "grid": {"show": False}}),
+            title="SSE / MSE", aspect=1.8,
+        )
+        with gui.add_folder("Simulation"):
+            self._add_button = gui.add_button("Add finken (SPACE)")
+            self._pause_button = gui.add_button("Pause (P)")
+            self._reset_button = gui.add_button("Reset")
+            speed_label = next((k for k, v in SPEEDS.items() if v == self.runner.speed), None)
+            options = list(SPEEDS) if speed_label is not None else [f"{self.runner.speed:g}×", *SPEEDS]
+            self._speed = gui.add_dropdown("Speed", options, initial_value=speed_label or options[0])
+            self._sensor_mode = gui.add_dropdown("Sensors", list(SENSOR_MODES), initial_value=self.sensors)
+            self._scale = gui.add_slider("Finken size ×", 1.0, 5.0, 0.5, self.finken_scale)
+        if not getattr(self.runner, "allow_reset", True):
+            self._reset_button.disabled = True
+            self._reset_button.hint = "off for this run: a recording cannot start again"
+        for handle in (self._add_button, self._pause_button, self._reset_button):
+            self._register_input(handle, _is_click)
+        self._register_input(self._speed, _one_of(options))
+        self._register_input(self._sensor_mode, _one_of(SENSOR_MODES))
+        self._register_input(self._scale, _number_in(1.0, 5.0))
+        self._add_button.on_click(lambda event: self._command(self.runner.add_finken))
+        self._time = None
+        if hasattr(self.runner, "seek"):  # a replay: a time slider instead of adding finkens
+            self._add_button.visible = False
+            dt = float(getattr(self.runner, "control_dt", 0.05))
+            end = max(float(self.runner.duration), dt)
+            with gui.add_folder("Replay", order=self._status.order + 0.5):
+                self._time = gui.add_slider("Time (s)", 0.0, end, dt, 0.0)
+            self._register_input(self._time, _number_in(0.0, end))
+            self._time.on_update(self._on_time)
+            self._last_time_sync = -math.inf
+        self._pause_button.on_click(lambda event: self._command(self.runner.toggle_pause))
+        self._reset_button.on_click(lambda event: self._command(self.runner.reset))
+        self._speed.on_update(self._on_speed)
+        self._sensor_mode.on_update(lambda event: self._force.set())
+        self._scale.on_update(self._on_scale)
+
+        if self._time is None:
+            add = gui.add_command("Add finken", description="by the original placement rule", hotkey="space")
+            add.on_trigger(lambda event: self._command(self.runner.add_finken))
+        pause = gui.add_command("Pause / resume", hotkey="P")
+        pause.on_trigger(lambda event: self._command(self.runner.toggle_pause))
+        if getattr(self.runner, "allow_reset", True):
+            gui.add_command("Reset").on_trigger(lambda event: self._command(self.runner.reset))
+
+        self._sliders: dict[str, Any] = {}
+        config = self.runner.config
+        if config is not None:
+            groups = (("Attraction–repulsion", "attraction_repulsion."), ("PID gains", "pid."))
+            for title, prefix in groups:
+                with gui.add_folder(title, expand_by_default=prefix != "pid."):
+                    for key, (label, low, high, step) in TUNABLE.items():
+                        if not key.startswith(prefix):
+                            continue
+                        value = self.runner.parameter(key)
+                        slider = gui.add_slider(label, min(low, value), max(high, value), step, value,
+                                                hint=f"swarm config {key}")
+                        self._register_input(slider, _number_in(min(low, value), max(high, value)))
+                        slider.on_update(self._slider_callback(key, slider))
+                        self._sliders[key] = slider
+        legend = " · ".join(
+            f'<span style="color:rgb{tuple(int(c) for c in STATE_COLOURS[k])}">■</span> {STATE_NAMES[k]}'
+            for k in (STABLE, TURNING, CRASHED, SETTLING)
+        )
+        keys = "P pauses" if self._time is not None else "SPACE adds a finken · P pauses"
+        gui.add_html(f"<div style='font-size:0.85em;padding:0 0.5em'>{legend}<br>"
+                     f"{keys} · Ctrl+K lists the commands</div>")
+
+    def _command(self, action) -> None:
+        try:
+            action()
+        except Exception as error:  # a validated command cannot fail, but never let a click kill a thread
+            self._ignored.warning("finken viewer: command failed: %s", error)
+
+    def _on_speed(self, event) -> None:
+        if event.client_id is None:
+            return
+        label = self._speed.value
+        if label in SPEEDS:
+            self._command(lambda: self.runner.set_speed(SPEEDS[label]))
+
+    def _on_time(self, event) -> None:
+        if event.client_id is None:  # our own update as the replay plays
+            return
+        value = float(self._time.value)
+        self._command(lambda: self.runner.seek(value))
+
+    def _on_scale(self, event) -> None:
+        self.finken_scale = float(self._scale.value)  # drawing only: per-instance scale, not the node's
+        self._force.set()
+
+    def _slider_callback(self, key: str, slider):
+        def on_update(event) -> None:
+            if event.client_id is None:  # our own write-back below
+                return
+            value = slider.value
+            try:
+                self.runner.set_parameter(key, value)
+            except Exception as error:
+                log.warning("finken viewer: rejected %s = %s: %s", key, value, error)
+                self._notice.content = f"**rejected:** {error}"
+                slider.value = self.runner.parameter(key)
+                return
+            self._notice.content = f"{key} = {value:g}"
+
+        return on_update
+
+    # ----------------------------------------------------------------- drawing
+    def _draw_loop(self) -> None:
+        period = 1.0 / self.fps
+        next_frame = time.perf_counter()
+        while not self._stop.is_set():
+            try:
+                self.draw_once()
+            except Exception as error:  # keep drawing; the simulation is not affected
+                log.exception("finken viewer: drawing failed: %s", error)
+            next_frame += period
+            delay = next_frame - time.perf_counter()
+            if delay < -period:  # late: skip frames instead of bursting
+                next_frame = time.perf_counter()
+                delay = 0.0
+            self._stop.wait(max(delay, 0.0))
+
+    def draw_once(self, force: bool = False) -> bool:
+        """Draw the newest snapshot if it is new (or ``force``); True if a frame was queued."""
+        snapshot = self.runner.latest()
+        force = force or self._force.is_set()
+        if not force and snapshot.serial == self._drawn_serial:
+            return False
+        if not force and self.client_count() == 0:
+            return False  # nobody watching: a browser that connects is drawn at once
+        self._force.clear()
+        start = time.perf_counter()
+        with self.server.atomic():
+            self._draw_finkens(snapshot)
+            self._draw_sensors(snapshot)
+            self._draw_status(snapshot)
+            if time.perf_counter() - self._last_chart >= CHART_INTERVAL:
+                self._draw_chart()
+        self._drawn_serial = snapshot.serial
+        self.frames += 1
+        self.draw_seconds += time.perf_counter() - start
+        return True
+
+    def _draw_finkens(self, snap: Snapshot) -> None:
+        handle = self._finkens
+        if snap.finken_count == 0:
+            handle.visible = False
+            return
+        handle.batched_positions = snap.positions.astype(np.float32)
+        handle.batched_wxyzs = snap.quaternions.astype(np.float32)
+        handle.batched_colors = STATE_COLOURS[snap.states]
+        handle.batched_scales = np.full(snap.finken_count, self.finken_scale, dtype=np.float32)
+        handle.visible = True
+
+    def _draw_sensors(self, snap: Snapshot) -> None:
+        mode = self._sensor_mode.value
+        n = snap.finken_count
+        if mode != "readings" or n == 0:
+            self._readings.visible = False
+        else:
+            rotation = rotation_from_quat(snap.quaternions)  # (n, 3, 3) body → world
+            directions = np.einsum("nij,kj->nki", rotation, SENSOR_AXES_BODY)  # (n, 5, 3)
+            d = snap.distances
+            seen = ~np.isnan(d)
+            start = np.broadcast_to(snap.positions[:, None, :], (n, 5, 3))
+            end = start + directions * np.where(seen, d, 0.0)[..., None]
+            points = np.stack([start[seen], end[seen]], axis=1).astype(np.float32)
+            if len(points) == 0:
+                self._readings.visible = False
+            else:
+                colours = np.empty((n, 5, 3), dtype=np.uint8)
+                colours[:] = BOTTOM_COLOUR
+                for kind, colour in HIT_COLOURS.items():
+                    colours[:, :4][snap.hit_kinds[:, :4] == kind] = colour
+                colours = np.repeat(colours[seen][:, None, :], 2, axis=1)
+                self._readings.points = points
+                self._readings.colors = colours
+                self._readings.visible = True
+        if mode != "cones" or n == 0:
+            if self._cones is not None:
+                self._cones.visible = False
+            return
+        side_range = float(getattr(self.runner, "side_range", 3.0))
+        wxyz = quat_multiply(snap.quaternions[:, None, :], SIDE_SENSOR_QUATS[None, :, :]).reshape(-1, 4)
+        positions = np.repeat(snap.positions, 4, axis=0)
+        d = snap.distances[:, :4].reshape(-1)
+        seen = ~np.isnan(d)
+        scales = np.where(seen, d, side_range).astype(np.float32)
+        colours = np.where(seen[:, None], np.array([240, 120, 20]), np.array([150, 150, 160])).astype(np.uint8)
+        opacities = np.where(seen, 0.35, 0.07).astype(np.float32)
+        if self._cones is None or len(self._cones.batched_positions) != len(positions):
+            if self._cones is not None:
+                self._cones.remove()
+            vertices, faces = cone_mesh()
+            self._cones = self.server.scene.add_batched_meshes_simple(
+                "/cones", vertices, faces, batched_wxyzs=wxyz, batched_positions=positions,
+                batched_scales=scales, batched_colors=colours, batched_opacities=opacities, opacity=1.0,
+                side="double", lod="off", cast_shadow=False, receive_shadow=False,
+            )
+            return
+        self._cones.batched_positions = positions.astype(np.float32)
+        self._cones.batched_wxyzs = wxyz.astype(np.float32)
+        self._cones.batched_scales = scales
+        self._cones.batched_colors = colours
+        self._cones.batched_opacities = opacities
+        self._cones.visible = True
+
+    def _draw_status(self, snap: Snapshot) -> None:
+        if not snap.running:
+            state = "stopped"
+        elif snap.paused:
+            state = "paused"
+        else:
+            label = next((k for k, v in SPEEDS.items() if v == snap.speed), None)
+            state = "running " + (label if label is not None else f"{snap.speed:g}×")
+        mse = "–" if math.isnan(snap.mse) else f"{snap.mse:.3f}"
+        sse = "–" if math.isnan(snap.sse) else f"{snap.sse:.2f}"
+        self._status.content = (
+            f"**sim time** {snap.time:.2f} s · **real-time factor** {snap.real_time_factor:.2f} · "
+            f"**finkens** {snap.finken_count} · **collisions** {snap.collisions} "
+            f"(walls {snap.wall_contacts}) · SSE {sse} · MSE {mse} · **{state}**"
+        )
+        if self._time is not None and time.perf_counter() - self._last_time_sync > 0.25:
+            self._last_time_sync = time.perf_counter()
+            self._time.value = round(min(max(snap.time, self._time.min), self._time.max), 6)
+        label = "Resume (P)" if snap.paused else "Pause (P)"
+        if self._pause_button.label != label:
+            self._pause_button.label = label
+        if snap.message and snap.message != getattr(self, "_shown_message", None):
+            self._shown_message = snap.message
+            self._notice.content = snap.message
+
+    def _draw_chart(self) -> None:
+        self._last_chart = time.perf_counter()
+        t, sse, mse = self.runner.history(600)
+        if len(t) < 2:
+            return
+        self._chart.data = (t, np.nan_to_num(sse), np.nan_to_num(mse))
+
+
+# -------------------------------------------------------------- validators
+def _is_click(value: Any) -> str | None:
+    return None if value is True else f"a button value {value!r} (a click is true)"
+
+
+def _one_of(options):
+    options = tuple(options)
+
+    def check(value: Any) -> str | None:
+        if not isinstance(value, str) or value not in options:
+            return f"{str(value)[:40]!r} is not one of the options"
+        return None
+
+    return check
+
+
+def _number_in(low: float, high: float):
+    def check(value: Any) -> str | None:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return f"a slider value {str(value)[:40]!r} that is not a number"
+        if not math.isfinite(float(value)) or not low <= float(value) <= high:
+            return f"a slider value {value!r} outside [{low:g}, {high:g}]"
+        return None
+
+    return check
+
+
+def serve(runner: SimulationRunner, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *,
+          quiet: bool = False, **view_options: Any) -> bool:
+    """Run ``runner`` in a live view until its duration is reached or Ctrl-C.
+
+    Prints the URL (viser takes the next free port if ``port`` is in use). Returns
+    True if it ended by Ctrl-C. The runner is stopped on return; its state stays
+    readable (``runner.sim``, ``runner.behaviour``).
+    """
+    if not logging.getLogger().handlers and not log.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.WARNING if quiet else logging.INFO)
+    view = LiveView(runner, host, port, **view_options)
+    interrupted = False
+    try:
+        if not quiet:
+            print(f"finken: live view at {view.url} — SPACE adds a finken, P pauses; Ctrl-C stops", flush=True)
+        if not is_loopback(host):
+            log.warning("finken viewer: warning: listening on %s, so other machines can reach the view "
+                        "and change the simulation", host)
+        runner.start()
+        view.start()
+        while not runner.wait(0.25):
+            pass
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        runner.stop()
+        view.stop()
+    if runner.error is not None:
+        raise runner.error
+    return interrupted
+
+
+__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "LiveView", "STATE_COLOURS", "is_loopback", "serve"]

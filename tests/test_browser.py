@@ -1,0 +1,211 @@
+"""The live view in a real browser: headless Chromium (Debian's /usr/bin/chromium) driven by Playwright.
+
+The page must load with no request leaving 127.0.0.1, show the finkens, add one on
+SPACE, stop and resume simulated time on P, change the running behaviour when the
+``a`` slider moves (and refuse a ``b`` below ``a``), and survive hostile websocket
+messages. A screenshot goes to ``artifacts/browser-view.png`` (or
+``$FINKEN_ARTIFACTS/browser-view.png``).
+
+Skipped, with the reason, only when Chromium or Playwright is missing outside CI;
+in CI (``CI=true``) a missing browser is a failure.
+"""
+
+import os
+import re
+import shutil
+import time
+from pathlib import Path
+from urllib.parse import urlparse
+
+import pytest
+
+from finken.scene import Scene
+from finken.viewer.loop import SimulationRunner, swarm_factory
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+IN_CI = os.environ.get("CI", "").lower() == "true"
+ARTIFACTS = Path(os.environ.get("FINKEN_ARTIFACTS", Path(__file__).resolve().parent.parent / "artifacts"))
+
+
+def _need(condition: bool, reason: str) -> None:
+    if not condition:
+        if IN_CI:
+            pytest.fail(f"{reason} (CI=true: the browser tests must run; .ci/run installs chromium)")
+        pytest.skip(reason)
+
+
+_need(os.path.exists(CHROMIUM), f"{CHROMIUM} is absent (apt-get install chromium)")
+try:
+    from playwright.sync_api import sync_playwright
+except ImportError:  # pragma: no cover - the test extra installs it
+    sync_playwright = None
+_need(sync_playwright is not None, "playwright is not installed (pip install -e '.[test]')")
+viser = pytest.importorskip("viser")
+
+from finken.viewer.server import LiveView  # noqa: E402
+
+
+@pytest.fixture()
+def live():
+    runner = SimulationRunner(swarm_factory(Scene(), finkens=4, seed=2))
+    view = LiveView(runner, port=0)
+    runner.start()
+    view.start()
+    yield runner, view
+    view.stop()
+    runner.stop()
+
+
+@pytest.fixture()
+def page(tmp_path):
+    with sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            str(tmp_path / "profile"), executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS,
+            viewport={"width": 1400, "height": 900},
+        )
+        try:
+            page = context.new_page()
+            page.requests = []
+            page.websockets = []
+            page.on("request", lambda request: page.requests.append(request.url))
+            page.on("websocket", lambda ws: page.websockets.append(ws.url))
+            yield page
+        finally:
+            context.close()
+
+
+def status(page) -> str:
+    return page.locator("p", has_text="sim time").first.inner_text()
+
+
+def status_number(page, label: str) -> float:
+    match = re.search(rf"{label}\s+([-\d.]+)", status(page))
+    assert match, status(page)
+    return float(match.group(1))
+
+
+def wait_for(predicate, timeout=20.0, what="condition"):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            if predicate():
+                return
+        except Exception:  # the element may not be there yet
+            pass
+        time.sleep(0.05)
+    assert predicate(), f"timed out waiting for {what}"
+
+
+def test_live_view_in_chromium(live, page):
+    runner, view = live
+    page.goto(view.url)
+    page.locator("p", has_text="sim time").first.wait_for(timeout=30000)
+    wait_for(lambda: status_number(page, "finkens") == 4 and status_number(page, "sim time") > 0.5,
+             what="4 finkens and running time in the status line")
+    assert view._finkens.batched_positions.shape == (4, 3)  # what the browser was sent: one node, 4 instances
+
+    # Nothing but 127.0.0.1 (the page, its blobs, the websocket).
+    for url in page.requests + page.websockets:
+        parsed = urlparse(url[len("blob:"):] if url.startswith("blob:") else url)
+        assert parsed.scheme in ("http", "ws", "data") and (parsed.scheme == "data" or parsed.hostname == "127.0.0.1"), url
+    assert page.websockets, "the page opened no websocket"
+
+    # SPACE adds a finken by the original rule: N + 1 in the page and in the simulation.
+    page.keyboard.press("Space")
+    wait_for(lambda: status_number(page, "finkens") == 5, what="5 finkens in the page")
+    assert runner.sim.finken_count == 5
+
+    # P stops simulated time; P again resumes it.
+    page.keyboard.press("p")
+    wait_for(lambda: "paused" in status(page), what="paused")
+    stopped = status_number(page, "sim time")
+    assert runner.sim.time == pytest.approx(stopped, abs=1e-9)
+    time.sleep(1.0)
+    assert status_number(page, "sim time") == stopped and runner.sim.time == pytest.approx(stopped, abs=1e-9)
+    page.keyboard.press("p")
+    wait_for(lambda: status_number(page, "sim time") > stopped + 0.3, what="time running again")
+    assert runner.sim.time > stopped
+
+    # The a slider changes the running behaviour's configuration (keyboard: one step up).
+    a = page.locator(f'[id="{view._sliders["attraction_repulsion.a"]._impl.uuid}"]')
+    thumb = a.locator('[role="slider"]') if a.locator('[role="slider"]').count() else a
+    thumb.focus()
+    page.keyboard.press("ArrowRight")
+    wait_for(lambda: runner.behaviour.config.attraction_repulsion.a == pytest.approx(1.05), what="a = 1.05")
+
+    # b below a is refused: the behaviour keeps b = 4 and the page says why.
+    b = page.locator(f'[id="{view._sliders["attraction_repulsion.b"]._impl.uuid}"]')
+    thumb = b.locator('[role="slider"]') if b.locator('[role="slider"]').count() else b
+    thumb.focus()
+    page.keyboard.press("Home")
+    wait_for(lambda: page.get_by_text("rejected").count() > 0, what="the rejection notice")
+    time.sleep(0.3)
+    assert runner.behaviour.config.attraction_repulsion.b == 4.0
+    assert runner.config.attraction_repulsion.a == pytest.approx(1.05)
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / "browser-view.png"))
+    assert (ARTIFACTS / "browser-view.png").stat().st_size > 10_000
+    assert runner.running and runner.error is None
+
+
+def test_hostile_messages_are_ignored_and_the_simulation_goes_on(live, caplog):
+    """Raw websocket frames a browser could send: garbage, wrong types, bad values, unknown ids."""
+    import msgspec
+    from websockets.sync.client import connect
+
+    caplog.set_level("INFO", logger="finken.viewer")
+    runner, view = live
+    a_uuid = view._sliders["attraction_repulsion.a"]._impl.uuid
+    protocol = f"viser-v{viser.__version__}"
+    camera = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, -10.0, 8.0],
+              "fov": 1.0, "near": 0.01, "far": 1000.0, "image_height": 600, "image_width": 800,
+              "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]}
+    bad = [
+        {"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"value": float("nan")}},
+        {"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"value": 1e308}},
+        {"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"value": "4.5"}},
+        {"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"update_cb": []}},
+        {"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"value": 4.5}},  # in range, but b = 4 <= a
+        {"type": "GuiUpdateMessage", "uuid": ["x"], "updates": None},
+        {"type": "CommandTriggerMessage", "uuid": "no-such-command"},
+        {"type": "ShareUrlRequest"},
+        {"type": "NoSuchMessage"},
+        {"no": "type"},
+    ]
+    with connect(view.url.replace("http", "ws"), subprotocols=[protocol], open_timeout=10) as ws:
+        ws.send(msgspec.msgpack.encode(camera))  # viser counts a browser as connected from its first camera message
+        for message in bad:
+            ws.send(msgspec.msgpack.encode(message))
+        time.sleep(0.5)
+    with connect(view.url.replace("http", "ws"), subprotocols=[protocol], open_timeout=10) as ws:
+        ws.send(b"\x00garbage")  # not msgpack: this connection is closed, nothing else
+        time.sleep(0.3)
+    logged = caplog.text
+    for line in ("slider value nan", "1e+308", "'4.5' that is not a number", "only 'value' may change",
+                 "rejected attraction_repulsion.a = 4.5", "unknown element", "refused a share-tunnel",
+                 "closed a browser connection that sent a malformed message"):
+        assert line in logged, line
+    t = runner.sim.time
+    wait_for(lambda: runner.sim.time > t + 0.3, what="the simulation still running")
+    assert runner.running and runner.error is None
+    assert runner.behaviour.config.attraction_repulsion.a == 1.0
+    assert view._sliders["attraction_repulsion.a"].value == 1.0  # the refused 4.5 was written back
+    # The slider still works for a well-formed message.
+    with connect(view.url.replace("http", "ws"), subprotocols=[protocol], open_timeout=10) as ws:
+        ws.send(msgspec.msgpack.encode(camera))
+        ws.send(msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"value": 2.0}}))
+        wait_for(lambda: runner.behaviour.config.attraction_repulsion.a == 2.0, what="a = 2 from a good message")
+    assert view._sliders["attraction_repulsion.a"].value == 2.0
+
+
+def test_chromium_is_the_one_ci_uses():
+    assert shutil.which("chromium") or os.path.exists(CHROMIUM)
