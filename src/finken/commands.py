@@ -6,5 +6,6 @@ from .bench.command import register as register_bench
 from .landscape.command import register as register_landscape
 from .recording_command import register as register_video
 from .run_command import register as register_run
+from .viewer.command import register as register_replay
 
-REGISTRY: list = [register_run, register_bench, register_landscape, register_video]
+REGISTRY: list = [register_run, register_bench, register_landscape, register_video, register_replay]
