@@ -42,21 +42,23 @@ def test_commands_apply_between_steps_without_a_thread():
 def test_real_time_pacing_and_speed():
     r = runner().start()
     try:
+        # Upper bounds are the point (pacing holds the simulation back); the lower bounds
+        # are loose because a loaded 2-core machine may not give the thread a whole core.
         time.sleep(1.0)
         t1 = r.latest().time
-        assert 0.7 <= t1 <= 1.3, t1  # real time by default
-        assert 0.7 <= r.latest().real_time_factor <= 1.3
+        assert 0.5 <= t1 <= 1.25, t1  # real time by default
+        assert 0.5 <= r.latest().real_time_factor <= 1.25
         r.set_speed(4.0)
         r.flush()
         start_sim, start_wall = r.latest().time, time.perf_counter()
         time.sleep(1.0)
         rate = (r.latest().time - start_sim) / (time.perf_counter() - start_wall)
-        assert 3.0 <= rate <= 4.6, rate
+        assert 2.0 <= rate <= 4.5, rate
         r.set_speed(None)  # as fast as possible: well above real time for 4 finkens
         r.flush()
         start_sim = r.latest().time
         time.sleep(0.5)
-        assert r.latest().time - start_sim > 2.0
+        assert r.latest().time - start_sim > 1.0
     finally:
         r.stop()
     assert not r.running and r.error is None

@@ -273,7 +273,7 @@ class LiveView:
                                              thickness=2.0, thickness_units="screen", visible=False)
         hx, hy = scene.half_extent
         reach = float(max(hx, hy))
-        self.server.initial_camera.position = (0.0, -2.1 * reach, 1.5 * reach)
+        self.server.initial_camera.position = (0.0, -1.75 * reach, 1.3 * reach)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.8)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
 
