@@ -126,12 +126,12 @@ def test_options_before_and_after_the_scene_name(tmp_path):
     assert len(read_csv(tmp_path / "out" / "timeseries.csv")) == 1 + 10
 
 
-def test_quiet_prints_only_the_paths_and_no_headless_says_no_live_view(tmp_path):
+def test_quiet_prints_only_the_paths_and_no_headless_serves_the_live_view(tmp_path):
     code, out, err = swarm(tmp_path, "--duration", "0.5", "--quiet")
     assert code == 0 and err == ""
     assert out.splitlines() == [str(tmp_path / "out" / "timeseries.csv"), str(tmp_path / "out" / "sse.png")]
     code, out, err = main_capture(["run", "--duration", "0.5", "--out", str(tmp_path / "live")])
-    assert code == 0 and "live view is not available yet" in err and "real time" in out
+    assert code == 0 and "live view at http://127.0.0.1:" in out + err and "real time" in out
 
 
 def with_landscape(monkeypatch, module, problem=None):
@@ -193,3 +193,12 @@ def test_bench_core_prints_json(capsys):
     data = json.loads(capsys.readouterr().out)
     (result,) = data["results"]
     assert result["finkens"] == 4 and result["full_stack"]["real_time_factor"] > 0
+
+
+def test_the_main_job_runs_twice_without_overwriting_its_first_outputs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        code, _, err = main_capture(["run", "--headless", "--duration", "0.5", "--quiet"])
+        assert code == 0, err
+    first, second = tmp_path / "out" / "swarm-seed0", tmp_path / "out" / "swarm-seed0-2"
+    assert (first / "timeseries.csv").exists() and (second / "timeseries.csv").exists()

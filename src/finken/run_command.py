@@ -82,7 +82,7 @@ def _seed(text: str) -> int:
 
 
 #: Options of ``run`` that only the swarm scene has (their defaults are None: "not given").
-SWARM_ONLY = ("finkens", "scene", "config", "add_every")
+SWARM_ONLY = ("finkens", "scene", "config", "add_every", "record")
 
 
 def _add_shared_arguments(parser: argparse.ArgumentParser, defaults: bool, scene: str) -> None:
@@ -104,7 +104,11 @@ def _add_shared_arguments(parser: argparse.ArgumentParser, defaults: bool, scene
         duration_default = "default: the scene's own"
         out_default = f"default out/{scene}-seed<SEED>"
     parser.add_argument("--headless", action="store_true", default=default(False),
-                        help="run without the live view (the live view does not exist yet)")
+                        help="run without the live view in the browser (by default it is served until Ctrl-C, "
+                        "or until --duration if given)")
+    parser.add_argument("--host", default=default("127.0.0.1"),
+                        help="address the live view listens on (default 127.0.0.1: this machine only)")
+    parser.add_argument("--port", type=int, default=default(8080), help="port of the live view (default 8080)")
     parser.add_argument("--duration", type=_positive_float, default=default(None), metavar="SECONDS",
                         help=f"simulated seconds ({duration_default})")
     parser.add_argument("--seed", type=_seed, default=default(0), help="random seed (default 0)")
@@ -133,6 +137,9 @@ def _add_swarm_arguments(parser: argparse.ArgumentParser, defaults: bool) -> Non
                        help="swarm behaviour configuration (TOML; the spec's defaults for keys it omits)")
     swarm.add_argument("--add-every", type=_positive_float, default=default(None), metavar="SECONDS",
                        help="add one finken by the original placement rule (z = 2.5 m) every SECONDS simulated")
+    swarm.add_argument("--record", metavar="FILE", default=default(None),
+                       help="also record every finken at every step to FILE (Parquet; replay it with "
+                       "`finken video FILE -o OUT.mp4`); --force overwrites it")
 
 
 class _SceneParser(argparse.ArgumentParser):
@@ -234,9 +241,22 @@ def _load_config(path: str | None):
     return config, notes
 
 
+def _fresh_default_directory(base: Path) -> Path:
+    """``base``, or ``base-2``, ``base-3``, … : the first that holds no outputs yet.
+
+    Only for the default; an explicit ``--out`` is taken as given (and guarded by --force),
+    so running the main job twice never fails and never overwrites the first run.
+    """
+    candidate, k = base, 1
+    while (candidate / CSV_NAME).exists() or (candidate / PNG_NAME).exists():
+        k += 1
+        candidate = base.with_name(f"{base.name}-{k}")
+    return candidate
+
+
 def _output_paths(args) -> tuple[Path, Path, Path]:
     """The output directory and files; refuses (FinkenError) to overwrite without --force."""
-    out = Path(args.out) if args.out else Path("out") / f"swarm-seed{args.seed}"
+    out = Path(args.out) if args.out else _fresh_default_directory(Path("out") / f"swarm-seed{args.seed}")
     if out.exists() and not out.is_dir():
         raise FinkenError(f"--out {out} exists and is not a directory")
     csv_path, png_path = out / CSV_NAME, out / PNG_NAME
@@ -267,8 +287,6 @@ def run_swarm(args) -> int:
     from .plots import plot_sse
 
     notes: list[str] = []
-    if not args.headless:
-        notes.append("finken: the live view is not available yet; running headless")
     duration = DEFAULT_DURATION if args.duration is None else args.duration
     finkens = DEFAULT_FINKENS if args.finkens is None else args.finkens
     scene = Scene.from_toml(args.scene) if args.scene else Scene()
@@ -286,6 +304,11 @@ def run_swarm(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise FinkenError(f"cannot create output directory {out}: {error.strerror or error}") from None
+    record = None
+    if args.record:
+        from .recording import Recorder
+
+        record = Recorder(args.record, sim, config=config, scene_name="swarm", force=args.force)
     if not args.quiet:
         for note in notes:
             print(note, file=sys.stderr)
@@ -296,6 +319,13 @@ def run_swarm(args) -> int:
     next_add = args.add_every
     added, placement_failed = 0, None
     interrupted = False
+    if not args.headless:  # the live view (finken.viewer.live): until Ctrl-C, or --duration if given
+        from .viewer.live import restart_swarm, run_swarm_live
+
+        live = run_swarm_live(args, sim, behaviour, recorder, record,
+                              restart=lambda: restart_swarm(scene, finkens, args.seed, config))
+        sim, behaviour, recorder, interrupted = live.sim, live.behaviour, live.recorder, live.interrupted
+        added, placement_failed, steps = live.added, live.placement_failed, 0
     bar = tqdm(total=steps, desc="swarm", unit="step", file=sys.stderr, disable=True if args.quiet else None,
                leave=False, dynamic_ncols=True)
     start = time.perf_counter()
@@ -311,6 +341,8 @@ def run_swarm(args) -> int:
                         added += 1
                     except FinkenError as error:
                         placement_failed = (sim.time, str(error))
+            if record is not None:
+                record.record(sim)  # after the additions: a new finken's first row is where it was placed
             bar.update()
             if k % 20 == 0:
                 bar.set_postfix(t=f"{sim.time:.0f}s", finkens=sim.finken_count, sse=f"{behaviour.sse():.2f}",
@@ -319,7 +351,9 @@ def run_swarm(args) -> int:
         interrupted = True
     finally:
         bar.close()
-    wall = time.perf_counter() - start
+    wall = time.perf_counter() - start if args.headless else live.wall
+    if record is not None:
+        record.close(interrupted=interrupted)
 
     if len(recorder):
         _write(csv_path, recorder.to_csv)
@@ -331,6 +365,8 @@ def run_swarm(args) -> int:
         if len(recorder):
             print(csv_path)
             print(png_path)
+        if record is not None:
+            print(record.path)
         return 130 if interrupted else 0
 
     if interrupted:
@@ -343,6 +379,8 @@ def run_swarm(args) -> int:
         _print_summary(sim, behaviour, recorder, start_count, added, wall)
         print(f"  wrote {csv_path}")
         print(f"  wrote {png_path}")
+    if record is not None:
+        print(f"  wrote {record.path} ({record.rows} rows, {record.steps} steps)")
     return 130 if interrupted else 0
 
 
