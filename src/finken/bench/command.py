@@ -18,11 +18,22 @@ def _counts(text: str) -> tuple[int, ...]:
     return counts
 
 
+def _seeds(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds {text!r}: expected a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"--seeds {text!r}: must be at least 1")
+    return value
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser("bench", help="measure performance and print JSON")
     parser.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
     parser.add_argument("--finkens", type=_counts, default=None, help="finken counts, e.g. 4,100,1000")
     parser.add_argument("--quick", action="store_true", help="shorter measurements (noisier)")
+    parser.add_argument("--seeds", type=_seeds, default=None, help="seeds per case for 'landscape' (default 50)")
     parser.set_defaults(func=run_benchmark)
 
 
@@ -44,7 +55,13 @@ def _swarm(args) -> dict:
     return swarm.run(args.finkens or (4, 100, 1000), quick=args.quick)
 
 
-BENCHMARKS = {"core": _core, "peers": _peers, "swarm": _swarm}
+def _landscape(args) -> dict:
+    from ..landscape import bench
+
+    return bench.run(seeds=args.seeds or 50, quick=args.quick)
+
+
+BENCHMARKS = {"core": _core, "peers": _peers, "swarm": _swarm, "landscape": _landscape}
 
 
 def run_benchmark(args) -> int:
