@@ -34,6 +34,7 @@ from tqdm import tqdm
 
 from .errors import FinkenError
 from .metrics import SwarmRecorder
+from .outputs import fresh_default_directory
 from .scene import Scene
 from .simulation import Simulation
 from .swarm import desired_distance, load_config, prepare_config
@@ -241,22 +242,9 @@ def _load_config(path: str | None):
     return config, notes
 
 
-def _fresh_default_directory(base: Path) -> Path:
-    """``base``, or ``base-2``, ``base-3``, … : the first that holds no outputs yet.
-
-    Only for the default; an explicit ``--out`` is taken as given (and guarded by --force),
-    so running the main job twice never fails and never overwrites the first run.
-    """
-    candidate, k = base, 1
-    while (candidate / CSV_NAME).exists() or (candidate / PNG_NAME).exists():
-        k += 1
-        candidate = base.with_name(f"{base.name}-{k}")
-    return candidate
-
-
 def _output_paths(args) -> tuple[Path, Path, Path]:
     """The output directory and files; refuses (FinkenError) to overwrite without --force."""
-    out = Path(args.out) if args.out else _fresh_default_directory(Path("out") / f"swarm-seed{args.seed}")
+    out = Path(args.out) if args.out else fresh_default_directory(Path("out") / f"swarm-seed{args.seed}", (CSV_NAME, PNG_NAME))
     if out.exists() and not out.is_dir():
         raise FinkenError(f"--out {out} exists and is not a directory")
     csv_path, png_path = out / CSV_NAME, out / PNG_NAME

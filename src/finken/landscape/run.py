@@ -32,7 +32,7 @@ Success (also what ``finken bench landscape`` counts)
     ≥ 0.95 (``SUCCESS``); then ``time_to_success`` is the first such time, and
     ``share_at_goal`` the share of the remaining steps at ≥ 0.9 (``STAY``).
 
-Files (in ``--out``, default ``out/landscape-seed<seed>``)
+Files (in ``--out``, default ``out/landscape-seed<seed>``, or ``…-2``, ``…-3`` when taken)
     ``path.png``: the picture (grey, as seen from above, the mapping of
     :mod:`.floor`) with each searcher's path, start (circle) and end (cross), and the
     preset's goal (star); ``summary.json``: the numbers printed. Both are checked
@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FinkenError
+from ..outputs import fresh_default_directory
 from ..scene import Scene
 from ..simulation import Simulation
 from .behaviour import STRATEGIES, GradientSearch, SwarmSearch
@@ -77,6 +78,7 @@ SWARM_START_RADIUS = 1.0
 DEFAULT_SEARCHERS = 4
 MAX_SEARCHERS = 32
 DEFAULT_DURATION = 120.0
+OUTPUT_NAMES = ("path.png", "summary.json")
 
 
 # --------------------------------------------------------------------------- the scene
@@ -381,10 +383,10 @@ def run(args) -> int:
                            getattr(args, "image_size", DEFAULT_PRESET_SIZE))
     margin = float(getattr(args, "room_margin", ROOM_MARGIN))
     out = getattr(args, "out", None)
-    out = Path(out) if out else Path("out") / f"landscape-seed{seed}"
+    out = Path(out) if out else fresh_default_directory(Path("out") / f"landscape-seed{seed}", OUTPUT_NAMES)
     if out.exists() and not out.is_dir():
         raise FinkenError(f"--out {str(out)!r} exists and is not a directory")
-    files = [out / "path.png", out / "summary.json"]
+    files = [out / name for name in OUTPUT_NAMES]
     for path in files:
         if path.exists() and not force:
             raise FinkenError(f"{str(path)!r} already exists; use --force to overwrite it")
