@@ -33,7 +33,8 @@ def register(subparsers) -> None:
     parser.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
     parser.add_argument("--finkens", type=_counts, default=None, help="finken counts, e.g. 4,100,1000")
     parser.add_argument("--quick", action="store_true", help="shorter measurements (noisier)")
-    parser.add_argument("--seeds", type=_seeds, default=None, help="seeds per case for 'landscape' (default 50)")
+    parser.add_argument("--seeds", type=_seeds, default=None,
+                        help="seeds per case for 'landscape' (default 50) and 'aggregation' (default 20)")
     parser.set_defaults(func=run_benchmark)
 
 
@@ -61,7 +62,20 @@ def _landscape(args) -> dict:
     return bench.run(seeds=args.seeds or 50, quick=args.quick)
 
 
-BENCHMARKS = {"core": _core, "peers": _peers, "swarm": _swarm, "landscape": _landscape}
+def _aggregation(args) -> dict:
+    from . import aggregation
+
+    return aggregation.run(seeds=args.seeds or 20, duration=30.0 if args.quick else 120.0)
+
+
+def _viewer(args) -> dict:
+    from . import viewer
+
+    return viewer.run(args.finkens or (100, 1000), quick=args.quick)
+
+
+BENCHMARKS = {"core": _core, "peers": _peers, "swarm": _swarm, "landscape": _landscape, "viewer": _viewer,
+              "aggregation": _aggregation}
 
 
 def run_benchmark(args) -> int:
