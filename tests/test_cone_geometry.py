@@ -16,11 +16,17 @@ import numpy as np
 import pytest
 
 from finken.sensors.geometry import (
+    cone_box,
     cone_box_distance,
+    cone_halfspace,
     cone_halfspace_distance,
+    cone_sphere,
     cone_sphere_distance,
+    ray_box,
     ray_box_distance,
+    ray_halfspace,
     ray_halfspace_distance,
+    ray_sphere,
     ray_sphere_distance,
 )
 
@@ -257,6 +263,83 @@ def test_vectorized_rows_match_single_rows():
     one = [cone_box_distance(apex[i : i + 1], axis[i : i + 1], COS45, lo[i : i + 1], hi[i : i + 1])[0] for i in range(k)]
     np.testing.assert_array_equal(many, one)
     assert many.shape == (k,)
+
+
+def test_cone_box_limit_only_drops_boxes_beyond_it():
+    """cone_box(…, limit) is the exact distance, or inf only where that exceeds the limit."""
+    rng = np.random.default_rng(12)
+    sin45 = np.sqrt(1.0 - COS45 * COS45)
+    checked = 0
+    for _ in range(3000):
+        lo = rng.uniform(-4, 4, 3)
+        hi = lo + rng.uniform(0.02, 3.0, 3)
+        apex = rng.uniform(-5, 5, 3)
+        axis = unit(rng.normal(size=3))
+        low, high = tuple(lo - apex), tuple(hi - apex)
+        exact = cone_box(tuple(axis), low, high, COS45, sin45, np.inf)
+        assert exact == cone_box_distance(apex[None], axis[None], COS45, lo[None], hi[None])[0]
+        if not np.isfinite(exact):
+            continue
+        checked += 1
+        for limit in (exact, exact * (1 + 1e-9), exact + 1.0, 1e9):
+            assert cone_box(tuple(axis), low, high, COS45, sin45, limit) == exact
+        for limit in (0.0, 0.5 * exact, exact * (1 - 1e-6)):
+            assert cone_box(tuple(axis), low, high, COS45, sin45, limit) in (exact, np.inf)
+    assert checked > 300
+
+
+def test_scalar_kernels_are_the_array_functions_row_by_row():
+    rng = np.random.default_rng(13)
+    sin45 = np.sqrt(1.0 - COS45 * COS45)
+    k = 200
+    p = rng.uniform(-3, 3, (k, 3))
+    a = unit(rng.normal(size=(k, 3)))
+    c = rng.uniform(-3, 3, (k, 3))
+    r = rng.uniform(0.05, 1.0, k)
+    lo = rng.uniform(-2, 2, (k, 3))
+    hi = lo + rng.uniform(0.1, 2, (k, 3))
+    n = unit(rng.normal(size=(k, 3)))
+    off = rng.uniform(-1, 1, k)
+    arrays = {
+        "cone_sphere": cone_sphere_distance(p, a, COS45, c, r),
+        "ray_sphere": ray_sphere_distance(p, a, c, r),
+        "cone_halfspace": cone_halfspace_distance(p, a, COS45, n, off),
+        "ray_halfspace": ray_halfspace_distance(p, a, n, off),
+        "cone_box": cone_box_distance(p, a, COS45, lo, hi),
+        "ray_box": ray_box_distance(p, a, lo, hi),
+    }
+    for i in range(k):
+        d = c[i] - p[i]
+        h = p[i] @ n[i] - off[i]
+        rows = {
+            "cone_sphere": cone_sphere(np.sqrt(d @ d), d @ a[i], COS45, sin45, r[i]),
+            "ray_sphere": ray_sphere(d @ a[i], d @ d, r[i]),
+            "cone_halfspace": cone_halfspace(h, -(a[i] @ n[i]), COS45, sin45),
+            "ray_halfspace": ray_halfspace(h, a[i] @ n[i]),
+            "cone_box": cone_box(tuple(a[i]), tuple(lo[i] - p[i]), tuple(hi[i] - p[i]), COS45, sin45, np.inf),
+            "ray_box": ray_box(tuple(a[i]), tuple(lo[i] - p[i]), tuple(hi[i] - p[i])),
+        }
+        for name, value in rows.items():
+            assert value == pytest.approx(arrays[name][i], rel=1e-12, abs=1e-12), name
+
+
+def test_array_functions_broadcast_like_numpy():
+    rng = np.random.default_rng(14)
+    apex = rng.uniform(-1, 1, (4, 1, 3))
+    axis = unit(rng.normal(size=(1, 5, 3)))
+    centers = rng.uniform(-3, 3, (5, 3))
+    radii = rng.uniform(0.1, 1.0, (4, 5))
+    got = cone_sphere_distance(apex, axis, COS45, centers, radii)
+    assert got.shape == (4, 5)
+    for i in range(4):
+        for j in range(5):
+            one = cone_sphere_distance(apex[i, 0][None], axis[0, j][None], COS45, centers[j][None], radii[i, j])
+            assert got[i, j] == one[0]
+    scalar = ray_sphere_distance([0.0, 0.0, 2.0], [0.0, 0.0, -1.0], [0.0, 0.0, 0.5], 0.13)
+    assert scalar.shape == () and float(scalar) == pytest.approx(1.5 - 0.13)
+    assert cone_box_distance(np.zeros((0, 3)), [1.0, 0, 0], COS45, [1.0, -1, -1], [2.0, 1, 1]).shape == (0,)
+    with pytest.raises(ValueError):
+        ray_box_distance([0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 2.0])
 
 
 # ----------------------------------------------------------------- hand cases

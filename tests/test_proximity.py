@@ -11,6 +11,7 @@ from finken.frames import (
     quat_from_euler,
     rotation_from_quat,
 )
+from finken.sensors import proximity
 from finken.sensors.geometry import (
     cone_box_distance,
     cone_halfspace_distance,
@@ -30,6 +31,13 @@ from finken.sensors.proximity import (
 R = 0.13
 FRONT, BACK, LEFT, RIGHT, BOTTOM = (SENSOR_NAMES.index(k) for k in ("front", "back", "left", "right", "bottom"))
 NO_WALLS = (np.zeros((0, 3)), np.zeros((0, 3)))
+
+
+@pytest.fixture(autouse=True, params=["all pairs", "grid"])
+def pair_search(request, monkeypatch):
+    """Every scene runs twice: all pairs inside the kernel, and through the hashed grid."""
+    monkeypatch.setattr(proximity, "_ALL_PAIRS_BELOW", 10**9 if request.param == "all pairs" else 0)
+    return request.param
 
 
 def room(hx=7.45, hy=7.375, height=2.4, t=0.05):
@@ -147,6 +155,53 @@ def test_a_finken_never_sees_itself_in_a_crowd():
     assert not (out.index == np.arange(n)[:, None])[finken].any()
 
 
+def test_quaternions_and_rotations_agree():
+    rng = np.random.default_rng(5)
+    n = 150
+    p = np.c_[rng.uniform(-6, 6, (n, 2)), rng.uniform(0.3, 6.0, n)]
+    q = quat_from_euler(rng.uniform(-40, 40, n), rng.uniform(-40, 40, n), rng.uniform(-180, 180, n))
+    sensors = ProximitySensors(*room(), finken_radius=R)
+    a = sensors.sense(p, rotation_from_quat(q))
+    b = sensors.sense(p, quaternions=q)
+    np.testing.assert_allclose(a.distance, b.distance, rtol=0, atol=1e-12, equal_nan=True)
+    np.testing.assert_array_equal(a.kind, b.kind)
+    np.testing.assert_array_equal(a.index, b.index)
+    assert sensors.sense(p, rotations=rotation_from_quat(q)).distance.tobytes() == a.distance.tobytes()
+
+
+def test_orientation_arguments_are_checked():
+    sensors = ProximitySensors(*NO_WALLS, finken_radius=R)
+    p = np.zeros((2, 3))
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    with pytest.raises(ValueError, match="rotations or quaternions"):
+        sensors.sense(p)
+    with pytest.raises(ValueError, match="not both"):
+        sensors.sense(p, rotation_from_quat(q), quaternions=q)
+    with pytest.raises(ValueError, match=r"shape \(n, 3, 3\)"):
+        sensors.sense(p, q)
+    with pytest.raises(ValueError, match=r"shape \(n, 4\)"):
+        sensors.sense(p, quaternions=rotation_from_quat(q))
+    with pytest.raises(ValueError, match="2 positions but 3 quaternions"):
+        sensors.sense(p, quaternions=np.tile(q[0], (3, 1)))
+    assert sensors.sense(np.zeros((0, 3)), quaternions=np.zeros((0, 4))).distance.shape == (0, 5)
+
+
+def test_exact_ties_go_to_the_floor_then_the_lowest_wall_then_the_lowest_row():
+    # Two finkens mirrored about finken 0's front axis are at bit-identical distances.
+    for rows in ([0, 1, 2], [0, 2, 1]):
+        p = np.array([[0.0, 0.0, 2.4], [-2.0, 0.5, 2.4], [-2.0, -0.5, 2.4]])[rows]
+        out = ProximitySensors(*NO_WALLS, finken_radius=R).sense(p, rot(yaw=[0.0, 0.0, 0.0]))
+        assert out.kind[0, FRONT] == HIT_FINKEN and out.index[0, FRONT] == 1
+    # The same wall twice: the lower index. A box whose top is the floor's plane: the floor.
+    lo, hi = room()
+    sensors = ProximitySensors(np.vstack([lo[1:2], lo]), np.vstack([hi[1:2], hi]), finken_radius=R)
+    out = sensors.sense(np.array([[7.4 - 1.0, 0.0, 1.5]]), rot())
+    assert out.kind[0, BACK] == HIT_WALL and out.index[0, BACK] == 0
+    slab = ProximitySensors([[-1.0, -1.0, -1.0]], [[1.0, 1.0, 0.0]], finken_radius=R)
+    out = slab.sense(np.array([[0.0, 0.0, 0.5]]), rot())
+    assert out.distance[0, BOTTOM] == 0.5 and out.kind[0, BOTTOM] == HIT_FLOOR
+
+
 # ------------------------------------------------------------------ naive reference
 
 
@@ -218,3 +273,29 @@ def test_sense_matches_naive_all_pairs(n, seed):
     np.testing.assert_array_equal(out.kind[clear], kind[clear])
     np.testing.assert_array_equal(out.index[clear], index[clear])
     assert (out.kind == HIT_FINKEN).any() and (out.kind == HIT_WALL).any() and (out.kind == HIT_FLOOR).any()
+
+
+def test_scattered_swarm_matches_naive_all_pairs():
+    """Finkens outside the room, 100 km apart, a stack 80 m high, tilted: grid corner cases."""
+    rng = np.random.default_rng(6)
+    lo, hi = room(4.0, 4.0)
+    sensors = ProximitySensors(lo, hi, finken_radius=R)
+    crowd = np.c_[rng.uniform(-6, 6, (60, 2)), rng.uniform(0.2, 5.0, 60)]  # partly outside the room
+    far = rng.uniform(-1e5, 1e5, (20, 3))
+    pairs = far[:10] + rng.uniform(-1.5, 1.5, (10, 3))  # neighbours of far finkens
+    # 4 m apart: beyond the side range, so each ray finds the finken below by the long-ray search.
+    stack = np.c_[rng.uniform(-0.01, 0.01, (20, 2)) + [9.0, 9.0], 0.3 + 4.0 * np.arange(20)]
+    p = np.concatenate([crowd, far, pairs, stack])
+    n = len(p)
+    tilt = np.r_[np.full(90, 60.0), np.full(20, 0.5)]  # the stack: rays stay within 0.08 m of the axis
+    rotations = rot(rng.uniform(-tilt, tilt), rng.uniform(-tilt, tilt), rng.uniform(-180, 180, n))
+    out = sensors.sense(p, rotations)
+    d, kind, index, all_d = naive(sensors, p, rotations)
+    np.testing.assert_allclose(out.distance, d, rtol=0, atol=1e-9, equal_nan=True)
+    srt = np.sort(all_d, axis=-1)
+    with np.errstate(invalid="ignore"):  # inf − inf: nothing in range, no tie to resolve
+        clear = srt[..., 1] - srt[..., 0] > 1e-9
+    np.testing.assert_array_equal(out.kind[clear], kind[clear])
+    np.testing.assert_array_equal(out.index[clear], index[clear])
+    assert (out.kind[60:90] == HIT_FINKEN).any()  # far from everything else, near each other
+    assert (out.kind[91:, BOTTOM] == HIT_FINKEN).all() and (out.index[91:, BOTTOM] == np.arange(90, n - 1)).all()

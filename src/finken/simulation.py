@@ -319,8 +319,7 @@ class Simulation:
         """Sensor readings for the current physics state (computed once per step)."""
         if "readings" not in self._cache:
             slots = self._slots
-            quats = self.world.qpos[slots, 3:]
-            raw = self.sensors.sense(self.world.qpos[slots, :3], rotation_from_quat(quats))
+            raw = self.sensors.sense(self.world.qpos[slots, :3], quaternions=self.world.qpos[slots, 3:])
             finken = raw.kind == HIT_FINKEN
             hit_id = np.where(finken, self._ids[np.where(finken, raw.index, 0)], raw.index)
             hit_id = np.where(raw.kind == HIT_NONE, -1, hit_id)

@@ -8,36 +8,57 @@ the wall boxes and every *other* finken's collision sphere. A reading is the exa
 distance to the nearest obstacle point inside the cone (on the ray), NaN when there is
 none within range, together with what was hit.
 
-One call does everything with whole arrays, no Python loop over finkens or pairs:
+One compiled call (:func:`_sense_swarm`) senses every finken with the scalar kernels
+of :mod:`finken.sensors.geometry`. For each finken and sensor the reading starts as
+the floor and is then offered the walls and the other finkens:
 
-* floor: closed form for all (finken, sensor) cells;
-* walls: (finken, wall) pairs culled by the box distance, then (finken, sensor, wall)
-  triples by a half-space lower bound, then the exact primitives;
-* finkens: candidate pairs from a k-d tree (``query_pairs`` within side range +
-  radius, so the cost grows about linearly with n at a fixed density), evaluated in
-  the body frame (all pairs for small swarms); the bottom ray of a finken whose ray
-  is longer than the side range before it reaches the floor or a wall gets its own
-  ball query;
-* reduction: per-cell minima with ``np.minimum.at``; a candidate replaces the floor
-  only if strictly nearer, and among equal candidates the first wins.
+* floor: closed forms for the four cones and the ray; a reading beyond the range is
+  dropped. The running nearest reading of each sensor then bounds what walls and
+  finkens must beat;
+* walls: a wall is tried by the cones if its box is within side range, by the ray if
+  within the ray's current reading (or range). A cone skips a wall whose half-space
+  lower bound (:func:`~finken.sensors.geometry.cone_box`'s ``limit``) already exceeds
+  the cone's current reading;
+* finkens: the other finkens within side range + radius (all pairs for small swarms,
+  else from a hashed grid, below); a sphere is tried only if ``|d| − r`` does not
+  exceed the cone's current reading and it can meet the cone
+  (``d·a + r ≥ cos α (|d| − r)``). The bottom ray sees every sphere it meets; if,
+  after the floor, the walls and the neighbours, it still reaches farther than the
+  side range (a finken flying high or strongly tilted), the spheres along the rest of
+  the ray are searched as well.
+
+Ties: of obstacles at exactly the same distance the floor wins, then the wall with the
+lowest index, then the finken with the lowest row, so the result does not depend on
+the order in which the grid visits neighbours.
+
+Neighbour grid. The horizontal plane is cut into square columns of side
+``side_range + radius`` (for fewer than ``_ALL_PAIRS_BELOW`` finkens a single column,
+i.e. all pairs); columns are hashed (open addressing, a table of about 2n
+slots), so only occupied columns cost memory however far apart or outside the room
+the finkens are. Finkens are sorted into columns by a counting sort and, within a
+column, by height, so a query box visits the few columns it overlaps (or, if it
+overlaps more columns than are occupied, scans the occupied ones) and bisects each
+column's height range. Building the grid and querying it cost about linear time in n
+at a fixed density.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from functools import lru_cache
-from itertools import chain
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..frames import SENSOR_AXES_BODY, SENSOR_NAMES
 from .geometry import (
-    cone_box_distance_local,
-    cone_halfspace_distance_local,
-    cone_sphere_distance_local,
-    ray_box_distance_local,
-    ray_sphere_distance_local,
+    cone_box,
+    cone_halfspace,
+    cone_sphere,
+    kernel,
+    ray_box,
+    ray_halfspace,
+    ray_sphere,
+    small_kernel,
 )
 
 __all__ = ["HIT_FINKEN", "HIT_FLOOR", "HIT_NONE", "HIT_WALL", "ProximitySensors", "RawReadings"]
@@ -45,13 +66,20 @@ __all__ = ["HIT_FINKEN", "HIT_FLOOR", "HIT_NONE", "HIT_WALL", "ProximitySensors"
 HIT_NONE, HIT_FLOOR, HIT_WALL, HIT_FINKEN = 0, 1, 2, 3
 
 _N_SENSORS = len(SENSOR_NAMES)
-_BOTTOM = SENSOR_NAMES.index("bottom")
-_SIDE = np.array([k for k in range(_N_SENSORS) if k != _BOTTOM])
-_SIDE_AXES_BODY = SENSOR_AXES_BODY[_SIDE]  # (4, 3)
-_BOTTOM_AXIS_BODY = SENSOR_AXES_BODY[_BOTTOM]  # (3,)
-_AXES_BODY_ALL = np.ascontiguousarray(SENSOR_AXES_BODY)  # (5, 3)
-#: Below this many finkens all pairs are cheaper than building a k-d tree.
+#: The compiled loops know the layout: four side cones, then the bottom ray (their
+#: axes are passed in, so a cached kernel never holds stale directions).
+_SIDES = 4
+_RAY = 4
+if SENSOR_NAMES.index("bottom") != _RAY or _N_SENSORS != _SIDES + 1:  # pragma: no cover
+    raise ImportError(f"the sensors expect four side cones, then the bottom ray; got {SENSOR_NAMES}")
+_AXES_BODY = np.ascontiguousarray(SENSOR_AXES_BODY, dtype=float)  # (5, 3)
+#: Below this many finkens all pairs are cheaper than building the grid.
 _ALL_PAIRS_BELOW = 48
+#: Query boxes are widened by this much (m) so that round-off in their corners never
+#: drops a sphere the exact test would accept.
+_PAD = 1e-9
+#: Cell coordinates are clamped to ±2⁴⁰ (clamping keeps neighbours adjacent).
+_CELL_LIMIT = float(2**40)
 
 
 @dataclass
@@ -88,218 +116,353 @@ class ProximitySensors:
                             ("bottom_range", bottom_range)):
             if not value >= 0.0:
                 raise ValueError(f"{name} must be ≥ 0, got {value}")
-        self.walls_lo = lo
-        self.walls_hi = hi
-        self._lo_t = np.ascontiguousarray(lo.T)  # (3, W)
-        self._hi_t = np.ascontiguousarray(hi.T)
+        self.walls_lo = np.ascontiguousarray(lo)
+        self.walls_hi = np.ascontiguousarray(hi)
         self.finken_radius = float(finken_radius)
         self.floor_height = float(floor_height)
         self.half_angle_deg = float(half_angle_deg)
         self.cos_half = float(np.cos(np.radians(half_angle_deg)))
-        self._sin_half = float(np.sin(np.radians(half_angle_deg)))
+        self._sin_half = math.sqrt(max(0.0, 1.0 - self.cos_half * self.cos_half))  # as the kernels do
         self.side_range = float(side_range)
         self.bottom_range = float(bottom_range)
-        self._range = np.full(_N_SENSORS, self.side_range)
-        self._range[_BOTTOM] = self.bottom_range
 
     # ------------------------------------------------------------------ public
 
-    def sense(self, positions: np.ndarray, rotations: np.ndarray) -> RawReadings:
-        """positions (n,3) world; rotations (n,3,3) body→world (columns are body axes in world)."""
+    def sense(
+        self,
+        positions: np.ndarray,
+        rotations: np.ndarray | None = None,
+        quaternions: np.ndarray | None = None,
+    ) -> RawReadings:
+        """Read every sensor of every finken.
+
+        positions (n, 3) world; the orientations as either ``rotations`` (n, 3, 3)
+        body → world (columns are the body axes in world coordinates) or
+        ``quaternions`` (n, 4) body → world, MuJoCo's (w, x, y, z), unit length.
+        """
         p = np.ascontiguousarray(positions, dtype=float).reshape(-1, 3)
-        rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
-        n = len(p)
-        if len(rot) != n:
-            raise ValueError(f"{n} positions but {len(rot)} rotations")
-        # Everything runs on components, (3, n) rather than (n, 3): gathers, arithmetic
-        # and the reductions over coordinates then run along contiguous rows.
-        # body[m, k, f] is world component k of body axis m of finken f.
-        p_t = np.ascontiguousarray(p.T)
-        body = np.ascontiguousarray(rot.transpose(2, 1, 0))
-        world = np.tensordot(_AXES_BODY_ALL, body, axes=(1, 0))  # (5, 3, n): sensor axes
-
-        # Floor, for every cell (sensor-major while computing). Its readings also bound
-        # what walls and finkens must beat.
-        h = p_t[2] - self.floor_height
-        best = np.empty((_N_SENSORS, n))
-        best[_SIDE] = cone_halfspace_distance_local(h, -world[_SIDE, 2], self.cos_half)
-        down = -world[_BOTTOM, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            best[_BOTTOM] = np.where(down > 0.0, h / down, np.inf)
-        best[_BOTTOM, h <= 0.0] = 0.0
-        best[best > self._range[:, None]] = np.inf
-
-        # Candidates from walls and finkens: (cell = sensor·n + row, distance, code) with
-        # code = 4·index + kind; distances may exceed the range, the reduction checks.
-        cand: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        bottom_len = np.minimum(best[_BOTTOM], self.bottom_range)  # how far the ray can matter
-        if len(self.walls_lo) and n:
-            bottom_len = self._walls(p_t, world, best, bottom_len, cand)
-        if n > 1:
-            self._finkens(p, p_t, body, world, bottom_len, cand)
-
-        code = np.where(best < np.inf, 4 * -1 + HIT_FLOOR, 4 * -1 + HIT_NONE)
-        if cand:
-            self._reduce(best, code, cand, self._range)
-        return RawReadings(
-            distance=np.ascontiguousarray(np.where(best < np.inf, best, np.nan).T),
-            kind=np.ascontiguousarray((code & 3).astype(np.int8).T),
-            index=np.ascontiguousarray((code >> 2).T),
-        )
-
-    # ----------------------------------------------------------------- internals
-
-    def _walls(self, p_t, world, best, bottom_len, cand) -> np.ndarray:
-        """Wall candidates for culled (finken, wall) pairs; returns the tightened ray length."""
-        n = p_t.shape[1]
-        lo, hi = self._lo_t[:, :, None], self._hi_t[:, :, None]  # (3, W, 1)
-        gap = np.maximum(np.maximum(lo - p_t[:, None, :], p_t[:, None, :] - hi), 0.0)
-        box_d2 = (gap * gap).sum(axis=0)  # (W, n)
-
-        wi, fi = _split(np.flatnonzero(box_d2 <= self.side_range**2), n)
-        m = len(fi)
-        if m:
-            axes = world[_SIDE][:, :, fi]  # (4, 3, m)
-            low = self._lo_t[:, wi] - p_t[:, fi]  # (3, m): box corners relative to the apex
-            high = self._hi_t[:, wi] - p_t[:, fi]
-            # The half-space behind each face the apex sees holds the box, so its cone
-            # distance, height / cos(max(0, β − α)), is a lower bound: keep a cone only
-            # if every such bound is within min(range, floor reading).
-            height = np.maximum(low, -high)  # ≤ 0: face not seen, no bound
-            cos_b = np.where(low > 0.0, axes, -axes)  # (4, 3, m)
-            cos_g = np.where(
-                cos_b >= self.cos_half,
-                1.0,
-                self.cos_half * cos_b + self._sin_half * np.sqrt(np.maximum(0.0, 1.0 - cos_b * cos_b)),
-            )
-            limit = np.minimum(best[_SIDE][:, fi], self.side_range)[:, None, :]  # (4, 1, m)
-            ok = (height <= 0.0) | (height <= limit * cos_g)
-            k = np.flatnonzero(ok[:, 0] & ok[:, 1] & ok[:, 2])  # over (4, m)
-            if len(k):
-                s, r = _split(k, m)
-                a = axes.transpose(1, 0, 2).reshape(3, -1)[:, k]
-                t = cone_box_distance_local(a, low[:, r], high[:, r], self.cos_half)
-                cand.append((_SIDE[s] * n + fi[r], t, 4 * wi[r] + HIT_WALL))
-
-        wi, fi = _split(np.flatnonzero(box_d2 <= bottom_len * bottom_len), n)
-        if len(fi):
-            t = ray_box_distance_local(
-                world[_BOTTOM][:, fi], self._lo_t[:, wi] - p_t[:, fi], self._hi_t[:, wi] - p_t[:, fi]
-            )
-            cand.append((_BOTTOM * n + fi, t, 4 * wi + HIT_WALL))
-            bottom_len = bottom_len.copy()
-            np.minimum.at(bottom_len, fi, t)
-        return bottom_len
-
-    def _pairs(self, p, reach):
-        """Unordered pairs (a, b), a < b, closer than `reach`, and the k-d tree if built."""
-        n = len(p)
-        if n < _ALL_PAIRS_BELOW:
-            a, b = _triu(n)
-            dd = p[b] - p[a]
-            near = np.flatnonzero((dd * dd).sum(axis=1) <= reach * reach)
-            return a[near], b[near], None
-        tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
-        pairs = tree.query_pairs(reach, output_type="ndarray")
-        return pairs[:, 0], pairs[:, 1], tree
-
-    def _finkens(self, p, p_t, body, world, bottom_len, cand) -> None:
-        """Other finkens' spheres: pair search, then closed forms in the body frame."""
-        n = len(p)
-        r = self.finken_radius
-        a, b, tree = self._pairs(p, self.side_range + r)
-        i = np.concatenate([a, b])  # ordered pairs: i senses j
-        j = np.concatenate([b, a])
-        du = np.take(p_t, b, axis=1) - np.take(p_t, a, axis=1)  # (3, P)
-        d2u = (du * du).sum(axis=0)
-        d2 = np.concatenate([d2u, d2u])
-        dist = np.sqrt(d2)
-        d = np.concatenate([du, -du], axis=1)  # (3, 2P): j − i in the world frame
-        d_body = np.einsum("mkp,kp->mp", np.take(body, i, axis=2), d)  # Rᵀ d
-
-        # Side cones. A sphere can meet a cone only if d·a + r ≥ cos α (|d| − r).
-        proj = _SIDE_AXES_BODY @ d_body  # (4, 2P)
-        k = np.flatnonzero(proj >= self.cos_half * (dist - r) - r)
-        if len(k):
-            s, kp = _split(k, len(i))
-            t = cone_sphere_distance_local(dist[kp], proj.ravel()[k], self.cos_half, r)
-            cand.append((_SIDE[s] * n + i[kp], t, 4 * j[kp] + HIT_FINKEN))
-
-        # Bottom ray. Pairs within side range + r cover every finken whose ray is no
-        # longer than the side range before it meets the floor or a wall; the others
-        # (flying high, strongly tilted) get a ball query around their ray's midpoint.
-        proj_b = _BOTTOM_AXIS_BODY @ d_body
-        ahead = np.maximum(proj_b, 0.0)
-        k = np.flatnonzero(d2 - ahead * ahead <= r * r)  # the ray meets the sphere's line section
-        if len(k):
-            t = ray_sphere_distance_local(proj_b[k], d2[k], r)
-            cand.append((_BOTTOM * n + i[k], t, 4 * j[k] + HIT_FINKEN))
-        extra = np.flatnonzero(bottom_len > self.side_range)
-        if len(extra):
-            ei, ej = self._long_ray_pairs(p, world[_BOTTOM], bottom_len, extra, tree)
-            de = np.take(p_t, ej, axis=1) - np.take(p_t, ei, axis=1)
-            t = ray_sphere_distance_local((de * world[_BOTTOM][:, ei]).sum(axis=0), (de * de).sum(axis=0), r)
-            cand.append((_BOTTOM * n + ei, t, 4 * ej + HIT_FINKEN))
-
-    def _long_ray_pairs(self, p, ray, bottom_len, extra, tree):
-        """(i, j) for finkens i in `extra` and any other j whose sphere may meet i's ray.
-
-        May repeat pairs the side-range search already found; the reduction does not mind.
-        """
-        r = self.finken_radius
-        half = 0.5 * bottom_len[extra]
-        mid = p[extra] + half[:, None] * ray[:, extra].T
-        if tree is None:
-            dm = p[None, :, :] - mid[:, None, :]
-            ei, ej = np.nonzero((dm * dm).sum(axis=-1) <= ((half + r) ** 2)[:, None])
+        if quaternions is not None:
+            if rotations is not None:
+                raise ValueError("give rotations or quaternions, not both")
+            orientation, what, row = np.ascontiguousarray(quaternions, dtype=float), "quaternions", (4,)
+        elif rotations is not None:
+            orientation, what, row = np.ascontiguousarray(rotations, dtype=float), "rotations", (3, 3)
         else:
-            hits = tree.query_ball_point(mid, half + r, return_sorted=False)
-            counts = np.fromiter(map(len, hits), dtype=np.intp, count=len(hits))
-            ei = np.repeat(np.arange(len(extra)), counts)
-            ej = np.fromiter(chain.from_iterable(hits), dtype=np.intp, count=int(counts.sum()))
-        ei = extra[ei]
-        keep = ej != ei  # never itself
-        return ei[keep], ej[keep]
+            raise ValueError("give the finkens' rotations or quaternions")
+        if orientation.shape[orientation.ndim - len(row):] != row:
+            raise ValueError(f"{what} must have shape (n, {', '.join(map(str, row))}), got {orientation.shape}")
+        orientation = orientation.reshape(-1, math.prod(row))  # (n, 4) or (n, 9), rows as read by the kernel
+        if len(orientation) != len(p):
+            raise ValueError(f"{len(p)} positions but {len(orientation)} {what}")
+        distance, kind, index = _sense_swarm(
+            p, orientation, _AXES_BODY, self.walls_lo, self.walls_hi, self.finken_radius,
+            self.floor_height, self.cos_half, self._sin_half, self.side_range, self.bottom_range,
+            _ALL_PAIRS_BELOW,
+        )
+        return RawReadings(distance=distance, kind=kind, index=index)
 
-    @staticmethod
-    def _reduce(best, code, cand, ranges) -> None:
-        """Per-cell minimum over the candidates; a candidate replaces the floor if nearer.
 
-        ``np.minimum.at`` gives the per-cell minima without sorting (a lexsort of the
-        candidates costs several times more); the winner is the first candidate that
-        attains the minimum, so equal distances resolve the same way every time.
-        """
-        cell = np.concatenate([c[0] for c in cand])
-        dist = np.concatenate([c[1] for c in cand])
-        codes = np.concatenate([c[2] for c in cand])
-        nearest = np.full(best.shape, np.inf)
-        np.minimum.at(nearest.reshape(-1), cell, dist)
-        nearest[nearest > ranges[:, None]] = np.inf
-        nearest = nearest.reshape(-1)
-        flat = best.reshape(-1)
-        wins = nearest < flat  # strict: the floor keeps ties
-        cells = np.flatnonzero(wins)
-        if not len(cells):
+# ---------------------------------------------------------------- compiled core
+#
+# Numba does not inline one compiled function into another, and a call passes every
+# field of every array argument by value and reference-counts the arrays, which costs
+# more than the arithmetic of a candidate pair. So the loops over finkens, grid columns
+# and candidates live inside two functions that call only small scalar kernels
+# (inlined at numba's IR level); functions that take arrays run once per call.
+
+
+@kernel
+def _sensor_axes(orientation, axes_body, out):  # pragma: no cover - compiled
+    """World axes of every sensor of every finken, out (n, 5, 3), from (n, 4) or (n, 9)."""
+    for f in range(orientation.shape[0]):
+        o = orientation[f]
+        if orientation.shape[1] == 4:  # quaternion (w, x, y, z), as frames.rotation_from_quat
+            w, x, y, z = o[0], o[1], o[2], o[3]
+            rot = (
+                1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            )
+        else:  # row-major rotation matrix
+            rot = (o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8])
+        for s in range(axes_body.shape[0]):
+            b0, b1, b2 = axes_body[s, 0], axes_body[s, 1], axes_body[s, 2]
+            for k in range(3):
+                out[f, s, k] = rot[3 * k] * b0 + rot[3 * k + 1] * b1 + rot[3 * k + 2] * b2
+
+
+@small_kernel
+def _better(t, reach, code, which, held, held_code, held_which):  # pragma: no cover - compiled
+    """Does obstacle (code, which) at distance t replace the reading (held, held_code, held_which)?
+
+    It must be within range and nearer; at equal distance only an obstacle of the same
+    kind with a lower index replaces, so the floor keeps ties, walls come before
+    finkens, and the result does not depend on the order in which candidates arrive.
+    """
+    return t <= reach and (t < held or (t == held and held_code == code and which < held_which))
+
+
+@kernel
+def _sense_floor_and_walls(p, axes, walls_lo, walls_hi, floor_height, cos_half, sin_half, side_range,
+                           bottom_range, distance, kind, index):  # pragma: no cover - compiled
+    """Every finken's readings of the floor, then of the walls (in increasing wall index)."""
+    for i in range(p.shape[0]):
+        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        h = pz - floor_height
+        for s in range(_SIDES + 1):
+            a_z = axes[i, s, 2]
+            if s == _RAY:
+                t, reach = ray_halfspace(h, a_z), bottom_range
+            else:
+                t, reach = cone_halfspace(h, -a_z, cos_half, sin_half), side_range
+            found = t <= reach
+            distance[i, s] = t if found else math.inf
+            kind[i, s] = HIT_FLOOR if found else HIT_NONE
+            index[i, s] = -1
+
+        for w in range(walls_lo.shape[0]):
+            low = (walls_lo[w, 0] - px, walls_lo[w, 1] - py, walls_lo[w, 2] - pz)  # relative to the apex
+            high = (walls_hi[w, 0] - px, walls_hi[w, 1] - py, walls_hi[w, 2] - pz)
+            box_d2 = 0.0
+            for k in range(3):
+                gap = max(max(low[k], -high[k]), 0.0)
+                box_d2 += gap * gap
+            for s in range(_SIDES + 1):
+                a = (axes[i, s, 0], axes[i, s, 1], axes[i, s, 2])
+                if s == _RAY:
+                    ray_len = min(distance[i, s], bottom_range)
+                    if box_d2 > ray_len * ray_len:
+                        continue
+                    t, reach = ray_box(a, low, high), bottom_range
+                else:
+                    if box_d2 > side_range * side_range:
+                        continue
+                    t, reach = cone_box(a, low, high, cos_half, sin_half, min(distance[i, s], side_range)), side_range
+                if _better(t, reach, HIT_WALL, w, distance[i, s], kind[i, s], index[i, s]):
+                    distance[i, s], kind[i, s], index[i, s] = t, HIT_WALL, w
+
+
+# ------------------------------------------------------------------- the grid
+
+
+@small_kernel
+def _cell(x, size):  # pragma: no cover - compiled
+    c = np.floor(x / size)
+    if not c >= -_CELL_LIMIT:  # also NaN
+        c = -_CELL_LIMIT
+    elif c > _CELL_LIMIT:
+        c = _CELL_LIMIT
+    return np.int64(c)
+
+
+@small_kernel
+def _slot(cx, cy, mask):  # pragma: no cover - compiled
+    h = cx * np.int64(-7046029254386353131) ^ cy * np.int64(-4658895280553007687)
+    return (h ^ (h >> 29)) & mask
+
+
+@kernel
+def _build_grid(p, size):  # pragma: no cover - compiled
+    """Hashed columns of side ``size`` (inf: one column holding every finken).
+
+    Returns (slot → column, columns' cx, columns' cy, start of each column in `order`,
+    `order`: finkens by column and height, their heights).
+    """
+    n = p.shape[0]
+    slots = 8
+    while slots < 2 * n:
+        slots *= 2
+    mask = np.int64(slots - 1)
+    slot_column = np.empty(slots, np.int64)
+    slot_column[:] = -1
+    column_x = np.empty(n, np.int64)
+    column_y = np.empty(n, np.int64)
+    column_of = np.empty(n, np.int64)
+    columns = 0
+    for f in range(n):
+        cx, cy = _cell(p[f, 0], size), _cell(p[f, 1], size)
+        s = _slot(cx, cy, mask)
+        while slot_column[s] >= 0 and not (column_x[slot_column[s]] == cx and column_y[slot_column[s]] == cy):
+            s = (s + 1) & mask
+        if slot_column[s] < 0:
+            slot_column[s] = columns
+            column_x[columns] = cx
+            column_y[columns] = cy
+            columns += 1
+        column_of[f] = slot_column[s]
+    start = np.zeros(columns + 1, np.int64)
+    for f in range(n):
+        start[column_of[f] + 1] += 1
+    for c in range(columns):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for f in range(n):
+        order[fill[column_of[f]]] = f
+        fill[column_of[f]] += 1
+    heights = np.empty(n)
+    for k in range(n):
+        heights[k] = p[order[k], 2]
+    for c in range(columns):
+        _sort_by_height(order, heights, start[c], start[c + 1])
+    return slot_column, column_x[:columns], column_y[:columns], start, order, heights
+
+
+@kernel
+def _sort_by_height(order, heights, a, b):  # pragma: no cover - compiled
+    """Sort order[a:b] and heights[a:b] by height: insertion sort if short, else heapsort."""
+    if b - a <= 16:
+        for k in range(a + 1, b):
+            f, z = order[k], heights[k]
+            m = k
+            while m > a and heights[m - 1] > z:
+                order[m], heights[m] = order[m - 1], heights[m - 1]
+                m -= 1
+            order[m], heights[m] = f, z
+        return
+    count = b - a
+    for top in range(count // 2 - 1, -1, -1):
+        _sift_down(order, heights, a, top, count)
+    for end in range(count - 1, 0, -1):
+        order[a], order[a + end] = order[a + end], order[a]
+        heights[a], heights[a + end] = heights[a + end], heights[a]
+        _sift_down(order, heights, a, 0, end)
+
+
+@kernel
+def _sift_down(order, heights, a, root, count):  # pragma: no cover - compiled
+    while True:
+        child = 2 * root + 1
+        if child >= count:
             return
-        nearest[~wins] = np.nan  # no candidate equals NaN
-        w = np.flatnonzero(dist == nearest[cell])
-        first = np.full(flat.shape, len(cell))
-        np.minimum.at(first, cell[w], w)
-        k = first[cells]
-        flat[cells] = dist[k]
-        code.reshape(-1)[cells] = codes[k]
+        if child + 1 < count and heights[a + child + 1] > heights[a + child]:
+            child += 1
+        if heights[a + root] >= heights[a + child]:
+            return
+        order[a + root], order[a + child] = order[a + child], order[a + root]
+        heights[a + root], heights[a + child] = heights[a + child], heights[a + root]
+        root = child
 
 
-def _split(k: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """(k // m, k % m); the scalar floor division is far faster than np.divmod."""
-    q = k // m
-    return q, k - q * m
+@small_kernel
+def _bisect(heights, a, b, z, right):  # pragma: no cover - compiled
+    """The first k in [a, b) with heights[k] > z (≥ z unless ``right``), b if none; heights[a:b] sorted."""
+    while a < b:
+        m = (a + b) // 2
+        if heights[m] > z or (not right and heights[m] == z):
+            b = m
+        else:
+            a = m + 1
+    return a
 
 
-@lru_cache(maxsize=_ALL_PAIRS_BELOW)
-def _triu(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """All unordered pairs of n rows (cached: small swarms ask for the same n every step)."""
-    a, b = np.triu_indices(n, 1)
-    a.flags.writeable = False
-    b.flags.writeable = False
-    return a, b
+@small_kernel
+def _find_column(cx, cy, slot_column, column_x, column_y):  # pragma: no cover - compiled
+    """The column at cell (cx, cy), −1 if no finken is in it."""
+    mask = np.int64(len(slot_column) - 1)
+    s = _slot(cx, cy, mask)
+    while slot_column[s] >= 0:
+        c = slot_column[s]
+        if column_x[c] == cx and column_y[c] == cy:
+            return c
+        s = (s + 1) & mask
+    return -1
+
+
+# ------------------------------------------------------------------ the swarm
+
+
+@kernel
+def _sense_finkens(p, axes, grid, size, radius, cos_half, sin_half, side_range, bottom_range,
+                   distance, kind, index):  # pragma: no cover - compiled
+    """Every finken's readings of the other finkens' spheres (after floor and walls).
+
+    Per finken two box queries of the grid: the neighbours within side range + radius,
+    for the cones and the ray; then, if the ray still reaches beyond the side range,
+    the spheres along the rest of it (centres within r of the segment, so inside its
+    bounding box widened by r), for the ray alone. The first query finds every nearer
+    ray hit: a sphere the ray enters at t ≤ side range has its centre within side
+    range + r.
+    """
+    slot_column, column_x, column_y, start, order, heights = grid
+    reach = side_range + radius + _PAD  # a sphere farther away is out of every cone's range
+    for i in range(p.shape[0]):
+        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        for query in range(2):
+            cones = query == 0
+            if cones:
+                lo = (px - reach, py - reach, pz - reach)
+                hi = (px + reach, py + reach, pz + reach)
+            else:
+                ray_len = min(distance[i, _RAY], bottom_range)
+                if not ray_len > side_range:
+                    break
+                widen = radius + _PAD
+                u = (axes[i, _RAY, 0], axes[i, _RAY, 1], axes[i, _RAY, 2])
+                end = (px + ray_len * u[0], py + ray_len * u[1], pz + ray_len * u[2])
+                lo = (min(px, end[0]) - widen, min(py, end[1]) - widen, min(pz, end[2]) - widen)
+                hi = (max(px, end[0]) + widen, max(py, end[1]) + widen, max(pz, end[2]) + widen)
+            # The columns the box overlaps: looked up cell by cell, or, if there are
+            # more cells than occupied columns, found by scanning those.
+            x0, x1 = _cell(lo[0], size), _cell(hi[0], size)
+            y0, y1 = _cell(lo[1], size), _cell(hi[1], size)
+            lookup = float(x1 - x0 + 1) * float(y1 - y0 + 1) <= len(column_x)
+            for m in range((x1 - x0 + 1) * (y1 - y0 + 1) if lookup else len(column_x)):
+                if lookup:
+                    c = _find_column(x0 + m // (y1 - y0 + 1), y0 + m % (y1 - y0 + 1), slot_column, column_x, column_y)
+                elif x0 <= column_x[m] <= x1 and y0 <= column_y[m] <= y1:
+                    c = m
+                else:
+                    c = -1
+                if c < 0:
+                    continue
+                first = _bisect(heights, start[c], start[c + 1], lo[2], False)
+                for k in range(first, _bisect(heights, first, start[c + 1], hi[2], True)):
+                    j = order[k]
+                    if j == i:
+                        continue
+                    d0, d1, d2 = p[j, 0] - px, p[j, 1] - py, p[j, 2] - pz
+                    dist2 = d0 * d0 + d1 * d1 + d2 * d2
+                    if cones:
+                        if dist2 > reach * reach:
+                            continue
+                        dist = math.sqrt(dist2)
+                        near = dist - radius  # no point of the sphere is nearer
+                        for s in range(_SIDES):
+                            if near > min(distance[i, s], side_range):
+                                continue
+                            proj = d0 * axes[i, s, 0] + d1 * axes[i, s, 1] + d2 * axes[i, s, 2]
+                            if proj < cos_half * near - radius:
+                                continue  # a sphere can meet the cone only if d·a + r ≥ cos α (|d| − r)
+                            t = cone_sphere(dist, proj, cos_half, sin_half, radius)
+                            if _better(t, side_range, HIT_FINKEN, j, distance[i, s], kind[i, s], index[i, s]):
+                                distance[i, s], kind[i, s], index[i, s] = t, HIT_FINKEN, j
+                    proj = d0 * axes[i, _RAY, 0] + d1 * axes[i, _RAY, 1] + d2 * axes[i, _RAY, 2]
+                    ahead = max(proj, 0.0)
+                    if dist2 - ahead * ahead <= radius * radius:  # else the ray passes beside the sphere
+                        t = ray_sphere(proj, dist2, radius)
+                        if _better(t, bottom_range, HIT_FINKEN, j, distance[i, _RAY], kind[i, _RAY], index[i, _RAY]):
+                            distance[i, _RAY], kind[i, _RAY], index[i, _RAY] = t, HIT_FINKEN, j
+
+
+@kernel
+def _sense_swarm(p, orientation, axes_body, walls_lo, walls_hi, radius, floor_height, cos_half,
+                 sin_half, side_range, bottom_range, all_pairs_below):  # pragma: no cover - compiled
+    """distance (n, 5) NaN = none, kind (n, 5) int8, index (n, 5) int64 for every finken."""
+    n = p.shape[0]
+    axes = np.empty((n, _SIDES + 1, 3))
+    _sensor_axes(orientation, axes_body, axes)
+    distance = np.empty((n, _SIDES + 1))
+    kind = np.empty((n, _SIDES + 1), np.int8)
+    index = np.empty((n, _SIDES + 1), np.int64)
+    _sense_floor_and_walls(p, axes, walls_lo, walls_hi, floor_height, cos_half, sin_half, side_range,
+                           bottom_range, distance, kind, index)
+    # Small swarms: one column holding everyone, i.e. all pairs.
+    size = max(side_range + radius, 1e-3) if n >= all_pairs_below else math.inf
+    _sense_finkens(p, axes, _build_grid(p, size), size, radius, cos_half, sin_half, side_range, bottom_range,
+                   distance, kind, index)
+    for i in range(n):
+        for s in range(_SIDES + 1):
+            if distance[i, s] == math.inf:
+                distance[i, s] = math.nan
+    return distance, kind, index
