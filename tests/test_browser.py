@@ -6,6 +6,13 @@ SPACE, stop and resume simulated time on P, change the running behaviour when th
 messages. A screenshot goes to ``artifacts/browser-view.png`` (or
 ``$FINKEN_ARTIFACTS/browser-view.png``).
 
+The landscape page (the same view with the landscape's scene adapter) must load
+locally too, show the best searcher's lightness in the status line, pause and
+resume on P, refuse SPACE for the one-searcher strategy and say so, and lay the
+texture as :mod:`finken.landscape.floor` maps it (pixel (0, 0) in the (−x, +y)
+corner, seen from above); its screenshots are ``artifacts/browser-landscape.png`` and
+``browser-landscape-mapping.png`` (the mapping test, from straight above).
+
 Skipped, with the reason, only when Chromium or Playwright is missing outside CI;
 in CI (``CI=true``) a missing browser is a failure.
 """
@@ -209,3 +216,135 @@ def test_hostile_messages_are_ignored_and_the_simulation_goes_on(live, caplog):
 
 def test_chromium_is_the_one_ci_uses():
     assert shutil.which("chromium") or os.path.exists(CHROMIUM)
+
+
+# ------------------------------------------------------------ the landscape scene
+def landscape_view(texture, *, speed=5.0, paused=False, camera=None):
+    from finken.landscape.run import start_search
+    from finken.viewer.scenes import LandscapeScene
+
+    runner = SimulationRunner(lambda: start_search(texture, "spec", 5), speed=speed, paused=paused,
+                              adapter=LandscapeScene(texture, "spec", 5))
+    view = LiveView(runner, port=0)
+    if camera is not None:
+        view.server.initial_camera.position, view.server.initial_camera.look_at = camera
+    runner.start()
+    view.start()
+    return runner, view
+
+
+def assert_local(page) -> None:
+    for url in page.requests + page.websockets:
+        parsed = urlparse(url.removeprefix("blob:"))
+        assert parsed.scheme in ("http", "ws", "data") and (parsed.scheme == "data" or parsed.hostname == "127.0.0.1"), url
+    assert page.websockets, "the page opened no websocket"
+
+
+def dismiss_notifications(page) -> None:
+    """Close the client's "software WebGL rendering" notice (headless Chromium has no GPU) so the
+    screenshot shows the scene; nothing to do where it does not appear."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    notice = page.locator("#webgl-software-rendering")
+    try:
+        notice.wait_for(timeout=5000)
+    except PlaywrightTimeout:  # not shown (a GPU)
+        return
+    # A plain click waits for the busy software-rendered page; the button's own click event does not.
+    # Cosmetic only (the screenshot): a few tries, then the notice stays.
+    for _ in range(3):
+        try:
+            notice.locator(".mantine-Notification-closeButton").dispatch_event("click", timeout=2000)
+            notice.wait_for(state="hidden", timeout=3000)
+            return
+        except PlaywrightTimeout:
+            continue
+
+
+def test_landscape_view_in_chromium(page):
+    from finken.landscape.floor import FloorTexture
+
+    texture = FloorTexture.from_preset("gauss-canyon", 512)
+    runner, view = landscape_view(texture, speed=5.0)
+    try:
+        page.goto(view.url)
+        page.locator("p", has_text="sim time").first.wait_for(timeout=30000)
+        wait_for(lambda: status_number(page, "sim time") > 1.0 and status_number(page, "lightness") >= 0.0,
+                 what="running time and the lightness in the status line")
+        assert status_number(page, "finkens") == 1 and re.search(r"goal (reached )?\(≥ 0.95\)", status(page))
+        assert_local(page)
+
+        # SPACE is off for the spec strategy, and the page says so.
+        assert page.get_by_text("SPACE is off").count() > 0
+        page.keyboard.press("Space")
+        time.sleep(0.5)
+        assert status_number(page, "finkens") == 1 and runner.sim.finken_count == 1
+
+        # P stops simulated time; P again resumes it.
+        page.keyboard.press("p")
+        wait_for(lambda: "paused" in status(page), what="paused")
+        stopped = status_number(page, "sim time")
+        assert runner.sim.time == pytest.approx(stopped, abs=1e-9)
+        time.sleep(1.0)
+        assert status_number(page, "sim time") == stopped and runner.sim.time == pytest.approx(stopped, abs=1e-9)
+        page.keyboard.press("p")
+        wait_for(lambda: status_number(page, "sim time") > stopped + 1.0, what="time running again")
+
+        # Run on to draw a path, then pause for a still screenshot (the canvas catches up).
+        wait_for(lambda: runner.sim.time > 45.0, timeout=60, what="45 s simulated")
+        runner.set_paused(True)
+        wait_for(lambda: "paused" in status(page), what="paused for the screenshot")
+        shown = status_number(page, "lightness")
+        assert shown == pytest.approx(runner.latest().info["lightness"], abs=5e-4)
+        assert len(view._trails.points) > 20  # the path as sent: one line-segment node
+        dismiss_notifications(page)
+        time.sleep(2.0)
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(ARTIFACTS / "browser-landscape.png"))
+        assert (ARTIFACTS / "browser-landscape.png").stat().st_size > 10_000
+        assert runner.running and runner.error is None
+    finally:
+        view.stop()
+        runner.stop()
+
+
+def test_landscape_texture_lies_as_the_floor_mapping_says(page):
+    """Top-left quarter of the image white, bottom-right mid grey, seen from straight above."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    from finken.landscape.floor import FloorTexture
+
+    image = np.zeros((64, 64))
+    image[:32, :32] = 1.0  # pixel (0, 0)'s quarter: the floor's (-x, +y) corner
+    image[32:, 32:] = 0.5
+    runner, view = landscape_view(FloorTexture(image, name="quarters"), paused=True,
+                                  camera=((0.0, -0.3, 13.0), (0.0, 0.0, 0.0)))
+    try:
+        page.goto(view.url)
+        page.locator("p", has_text="sim time").first.wait_for(timeout=30000)
+        dismiss_notifications(page)
+        canvas = page.locator("canvas").first
+
+        def quarters():
+            shot = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB")).astype(int)
+            h, w, _ = shot.shape
+            shot = shot[h // 2 - 200: h // 2 + 200, w // 2 - 200: w // 2 + 200]  # around the origin, not the panel
+            grey = (np.ptp(shot, axis=2) <= 2)
+            white = grey & (shot.min(axis=2) >= 250)
+            middle = grey & (np.abs(shot[..., 0] - 128) <= 6)
+            return shot.shape, np.argwhere(white), np.argwhere(middle)
+
+        wait_for(lambda: all(len(found) > 2000 for found in quarters()[1:]), what="the texture in the canvas")
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        canvas.screenshot(path=str(ARTIFACTS / "browser-landscape-mapping.png"))
+        (height, width, _), white, middle = quarters()
+        # rows grow downward on the screen, which is -y here: white up and to the left, grey down and right
+        (wy, wx), (my, mx) = white.mean(axis=0), middle.mean(axis=0)
+        assert wx < width / 2 < mx and wy < height / 2 < my, (white.mean(axis=0), middle.mean(axis=0), (height, width))
+        assert_local(page)
+    finally:
+        view.stop()
+        runner.stop()

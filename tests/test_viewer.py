@@ -269,3 +269,182 @@ def test_replay_player_plays_seeks_and_derives_metrics(tmp_path):
     player.start()
     assert wait_until(lambda: player.latest().paused and player.latest().time == pytest.approx(3.0))
     player.stop()
+
+
+# ------------------------------------------------------------ the landscape scene
+@pytest.fixture(scope="module")
+def canyon():
+    from finken.landscape.floor import FloorTexture
+
+    return FloorTexture.from_preset("gauss-canyon", 128)
+
+
+def landscape_runner(texture, strategy="spec", seed=5, **kwargs):
+    from finken.landscape.run import SearchRecorder, start_search
+    from finken.viewer.scenes import LandscapeScene
+
+    recorders = []
+
+    def on_step(sim, behaviour):
+        if not recorders:
+            raise AssertionError("on_reset/initial recorder missing")
+        recorders[-1](sim, behaviour)
+
+    r = SimulationRunner(lambda: start_search(texture, strategy, seed), adapter=LandscapeScene(texture, strategy, seed),
+                         on_step=on_step, on_reset=lambda sim, b: recorders.append(SearchRecorder(sim, strategy, b)),
+                         **kwargs)
+    recorders.append(SearchRecorder(r.sim, strategy, r.behaviour))
+    return r, recorders
+
+
+def test_landscape_runner_charts_the_best_lightness_and_the_goal_time_the_summary_reports(canyon):
+    from finken.landscape.run import SUCCESS, simulate
+
+    r, recorders = landscape_runner(canyon, speed=None, duration=60.0)
+    first = r.latest()
+    assert first.finken_count == 1 and first.info["goal_time"] is None and math.isnan(first.info["lightness"])
+    assert r.config is None  # no swarm sliders: nothing to tune
+    with pytest.raises(FinkenError, match="not a tunable"):
+        r.set_parameter("attraction_repulsion.a", 1.0)
+    r.start()
+    assert r.wait(60) and r.error is None
+    episode = recorders[-1].episode(1.0)
+    # The live run is the headless run: same seed, same trajectory, same numbers.
+    headless = simulate(canyon, "spec", seed=5, duration=60.0)
+    np.testing.assert_array_equal(episode.positions, headless.positions)
+    np.testing.assert_array_equal(episode.lightness, headless.lightness)
+    t, best = r.history(max_points=10_000)
+    assert len(t) == 1200 and np.all(np.diff(t) > 0)
+    np.testing.assert_array_equal(best, episode.best)
+    s = r.latest()
+    assert headless.success, "seed 5 reaches the canyon's bright end within 60 s (the goal time is tested)"
+    assert s.info["goal_time"] == pytest.approx(headless.time_to_success)
+    assert s.info["best_ever"] == pytest.approx(episode.best.max())
+    assert s.info["lightness"] == s.metrics[0] == pytest.approx(episode.best[-1])
+    assert s.states[0] == (1 if s.metrics[0] >= SUCCESS else 0)  # STABLE: on the goal, else searching
+    status = r.adapter.status(s)
+    assert "**lightness**" in status and f"at {headless.time_to_success:.2f} s" in status
+    # The path: from the start to where the searcher is now, bounded, on the recorded trajectory.
+    (path,) = s.trails
+    np.testing.assert_allclose(path[0], episode.positions[0, 0])
+    np.testing.assert_allclose(path[-1], s.positions[0])
+    assert 20 < len(path) <= 4001
+    recorded = episode.positions[:, 0]
+    nearest = np.min(np.linalg.norm(path[:, None, :] - recorded[None], axis=-1), axis=1)
+    assert nearest.max() < 1e-9
+
+
+def test_landscape_pause_reset_and_space(canyon):
+    from finken.landscape.run import FLIGHT_HEIGHT, MAX_SEARCHERS
+
+    r, recorders = landscape_runner(canyon, speed=None)
+    with pytest.raises(FinkenError, match="flies one searcher"):
+        r.add_finken()  # spec: SPACE is off
+    assert r.adapter.add_refusal and "SPACE is off" in r.adapter.keys_help
+    r.start()
+    try:
+        assert wait_until(lambda: r.latest().time > 2.0)
+        r.set_paused(True)
+        r.flush()
+        t = r.sim.time
+        time.sleep(0.3)
+        assert r.sim.time == t and r.latest().paused and len(r.history()[0]) == round(t / 0.05)
+        r.toggle_pause()
+        assert wait_until(lambda: r.sim.time > t + 1.0)
+        r.set_paused(True)
+        r.reset()
+        r.flush()
+    finally:
+        r.stop()
+    s = r.latest()
+    assert s.time == 0.0 and len(r.history()[0]) == 0 and s.info["goal_time"] is None
+    assert len(s.trails[0]) == 1 and len(recorders) == 2 and len(recorders[-1]) == 0
+
+    # The swarm strategy: SPACE adds a searcher over the picture at the flight height, up to the limit.
+    r, recorders = landscape_runner(canyon, "swarm", speed=None, duration=2.0)
+    assert r.sim.finken_count == 4 and r.adapter.add_refusal is None
+    r.add_finken()
+    r.flush()
+    x, y, z = r.sim.state.positions[-1]
+    assert r.sim.finken_count == 5 and z == FLIGHT_HEIGHT and abs(x) <= 2.0 and abs(y) <= 2.0
+    assert len(r.history()) == 3  # t, best, mean
+    r.start()
+    assert r.wait(30) and r.error is None
+    episode = recorders[-1].episode(1.0)
+    assert episode.positions.shape == (41, 5, 3) and not np.isnan(episode.lightness).any()
+    for _ in range(MAX_SEARCHERS - 5):
+        r.adapter.add_finken(r.sim)
+    with pytest.raises(FinkenError, match="at most"):
+        r.adapter.add_finken(r.sim)
+
+
+def test_a_searcher_added_while_running_joins_the_episode_late(canyon):
+    from finken.landscape.run import path_picture
+
+    r, recorders = landscape_runner(canyon, "swarm", speed=None, duration=1.0)
+    r._pending_adds = 1  # what SPACE does while running: joins right after the next step
+    r.start()
+    assert r.wait(30) and r.error is None
+    episode = recorders[-1].episode(1.0)
+    assert episode.positions.shape == (21, 5, 3)
+    assert np.isnan(episode.positions[0, 4]).all() and not np.isnan(episode.positions[1:, 4]).any()
+    assert np.isnan(episode.lightness[0, 4]) and not np.isnan(episode.lightness[1:]).any()
+    summary = episode.summary()
+    assert summary["searchers"] == 5 and None not in summary["final_lightness"] and episode.inside
+    assert path_picture(canyon, episode).startswith(b"\x89PNG")
+
+
+def test_trails_are_bounded_and_keep_their_ends():
+    from finken.viewer.loop import Trails
+
+    trails = Trails(points=100, min_points=50, step=0.02)
+    ids = np.array([0, 1])
+    for k in range(1000):
+        trails.update(ids, np.array([[0.01 * k, 0.0, 1.5], [0.0, 0.0, 1.5]]))  # finken 1 never moves
+    moving, still = trails.paths(ids, np.array([[9.99, 0.0, 1.5], [0.0, 0.0, 1.5]]))
+    assert 25 <= len(moving) <= 51 and len(still) == 1  # at rest: one point
+    np.testing.assert_allclose(moving[0], [0.0, 0.0, 1.5])
+    np.testing.assert_allclose(moving[-1], [9.99, 0.0, 1.5])
+    gaps = np.diff(moving[:-1, 0])
+    assert np.all(gaps > 0) and gaps.max() < 2.5 * gaps.min()  # evenly thinned, not just the old part
+
+
+def test_landscape_view_draws_the_texture_paths_and_goal_without_swarm_controls(canyon):
+    from finken.viewer.server import LiveView, texture_image
+
+    r, _ = landscape_runner(canyon, speed=None, duration=5.0)
+    r.start()
+    assert r.wait(30)
+    view = LiveView(r, port=0)
+    try:
+        assert view._sliders == {} and view._add_button.disabled
+        assert view.draw_once(force=True)
+        points = view._trails.points
+        assert points.ndim == 3 and points.shape[1:] == (2, 3) and len(points) == len(r.latest().trails[0]) - 1
+        np.testing.assert_allclose(points[:, :, 2], 0.012)
+        np.testing.assert_allclose(points[-1, 1, :2], r.latest().positions[0, :2], atol=1e-6)
+        view._draw_chart()
+        assert len(view._chart.data) == 3  # t, best searcher, the goal line
+        np.testing.assert_allclose(view._chart.data[2], 0.95)
+        assert "lightness" in view._status.content and "goal" in view._status.content
+    finally:
+        view.stop()
+    # A large picture is averaged down by whole blocks to at most 2048 pixels a side.
+    image = texture_image(np.linspace(0.0, 1.0, 4096)[None, :].repeat(3, axis=0))
+    assert image.shape == (3, 2048, 3) and image.dtype == np.uint8 and image[0, 0, 0] == 0 and image[0, -1, 0] == 255
+    assert texture_image(np.ones((5000, 7))).shape == (1667, 7, 3)
+
+
+def test_finken_run_landscape_serves_the_live_view_and_writes_its_files(tmp_path, capsys):
+    import json
+
+    from finken.cli import main
+
+    out = tmp_path / "live"
+    code = main(["run", "landscape", "--preset", "bowl", "--image-size", "64", "--duration", "1", "--port", "0",
+                 "--seed", "1", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0 and "live view at http://127.0.0.1:" in text and "SPACE is off" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["simulated_s"] == 1.0 and summary["strategy"] == "spec" and summary["seed"] == 1
+    assert (out / "path.png").read_bytes().startswith(b"\x89PNG") and "wrote" in text

@@ -32,6 +32,17 @@ Success (also what ``finken bench landscape`` counts)
     ≥ 0.95 (``SUCCESS``); then ``time_to_success`` is the first such time, and
     ``share_at_goal`` the share of the remaining steps at ≥ 0.9 (``STAY``).
 
+Live view (without ``--headless``)
+    The run is served in the browser (:func:`finken.viewer.live.run_landscape_live`;
+    URL printed, ``--host``/``--port`` as for the swarm) in real time until Ctrl-C,
+    or until ``--duration`` simulated seconds if it is given (the headless default of
+    120 s does not apply, as for the swarm). The floor shows the picture, each searcher's path so
+    far and the goal; the status line and a chart the best searcher's lightness and
+    when it reached 0.95. P pauses, Reset starts the same search again (the files
+    then cover the run since the reset), SPACE adds a searcher for ``--strategy swarm``
+    only (:func:`add_searcher`). At the end path.png and summary.json are written as
+    after a headless run (exit status 130 after Ctrl-C, as ``finken run swarm``).
+
 Files (in ``--out``, default ``out/landscape-seed<seed>``, or ``…-2``, ``…-3`` when taken)
     ``path.png``: the picture (grey, as seen from above, the mapping of
     :mod:`.floor`) with each searcher's path, start (circle) and end (cross), and the
@@ -126,6 +137,51 @@ def make_controller(strategy: str, texture: FloorTexture):
 # --------------------------------------------------------------------------- one run
 
 
+def start_search(texture: FloorTexture, strategy: str = "spec", seed: int = 0, searchers: int | None = None,
+                 margin: float = ROOM_MARGIN) -> tuple[Simulation, object]:
+    """A fresh search as a run starts it: ``(sim, controller)``, the searchers placed at rest.
+
+    ``searchers`` only for the swarm (default 4). Headless and in the live view alike
+    (the live view's Reset calls it again).
+    """
+    controller = make_controller(strategy, texture)
+    if searchers is None:
+        searchers = DEFAULT_SEARCHERS if isinstance(controller, SwarmSearch) else 1
+    if not isinstance(controller, SwarmSearch) and searchers != 1:
+        raise FinkenError(f"--searchers is for the swarm strategy; {strategy!r} flies one finken")
+    if not 1 <= searchers <= MAX_SEARCHERS:
+        raise FinkenError(f"searchers {searchers} is out of range: 1 to {MAX_SEARCHERS}")
+    scene = landscape_scene(texture, margin)
+    sim = Simulation(scene, seed=seed, controller=controller)
+    starts = start_positions(sim, texture, searchers)
+    sim.add_finkens(starts)
+    sim.set_commands(throttle=controller.config.throttle_default)
+    return sim, controller
+
+
+def add_searcher(sim: Simulation, texture: FloorTexture, rng: np.random.Generator) -> int:
+    """One more searcher (the live view's SPACE, swarm strategy only); returns its id.
+
+    It starts at rest at the flight height over a point of the picture drawn from
+    ``rng`` — uniform over the picture less ``START_INSET`` at every edge, redrawn
+    while it is within ``SWARM_START_RADIUS`` of another finken's x, y — so the
+    searchers' own draws from ``sim.rng`` are not disturbed. At most
+    ``MAX_SEARCHERS`` finkens.
+    """
+    if sim.finken_count >= MAX_SEARCHERS:
+        raise FinkenError(f"no more searchers: at most {MAX_SEARCHERS}")
+    X, Y = texture.size
+    half = np.array([max(X / 2 - START_INSET, 0.0), max(Y / 2 - START_INSET, 0.0)])
+    half = np.minimum(half, sim.scene.inner_half_extent - sim.airframe.collision_radius - 0.05)
+    others = sim.state.positions[:, :2]
+    xy = rng.uniform(-half, half)
+    for _ in range(200):
+        if not len(others) or np.min(np.hypot(*(others - xy).T)) >= SWARM_START_RADIUS:
+            break
+        xy = rng.uniform(-half, half)
+    return sim.add_finken((float(xy[0]), float(xy[1]), FLIGHT_HEIGHT))
+
+
 @dataclass
 class Episode:
     """One search: what happened, step by step, and its statistics."""
@@ -142,7 +198,10 @@ class Episode:
     @property
     def best(self) -> np.ndarray:
         """(steps,) the best searcher's lightness."""
-        return self.lightness.max(axis=1) if self.lightness.size else np.zeros(0)
+        if not self.lightness.size:
+            return np.zeros(0)
+        # NaN: a searcher added in the live view before it joined (never a whole row)
+        return np.fmax.reduce(self.lightness, axis=1)
 
     @property
     def success_step(self) -> int | None:
@@ -183,11 +242,54 @@ class Episode:
             "success": self.success,
             "time_to_success_s": None if self.time_to_success is None else round(self.time_to_success, 3),
             "share_at_goal_after_success": None if self.share_at_goal is None else round(self.share_at_goal, 4),
-            "final_lightness": [round(float(v), 4) for v in final],
+            "final_lightness": [None if math.isnan(v) else round(float(v), 4) for v in final],
             "max_lightness": round(float(self.best.max()), 4) if len(self.best) else None,
             "stayed_in_room": self.inside,
             **self.extra,
         }
+
+
+class SearchRecorder:
+    """Records a search step by step (the live view's ``on_step``) and makes its :class:`Episode`.
+
+    Per step: every finken's position and the controller's floor reading (``lightness``)
+    — what :func:`simulate` records. A searcher added while running (SPACE) has NaN
+    rows before it joined, and NaN lightness in the step it joined (it is placed after
+    that step's behaviour ran): ids only grow and new ones come last, in ``sim.ids`` order.
+    """
+
+    def __init__(self, sim: Simulation, strategy: str, controller=None) -> None:
+        self.strategy = strategy
+        self.seed = int(sim.seed)
+        self.control_dt = float(sim.control_dt)
+        self.room = sim.scene.inner_half_extent
+        self.positions = [np.array(sim.state.positions, dtype=float)]
+        self.lightness: list[np.ndarray] = []
+        self.inside = self._inside(self.positions[0])
+        self.extra = {"spacing_m": controller.sensor.spacing} if isinstance(controller, GradientSearch) else {}
+
+    def _inside(self, p: np.ndarray) -> bool:
+        return bool(np.all(np.abs(p[:, :2]) < self.room) and np.all(p[:, 2] > 0) and np.all(p[:, 2] < WALL_HEIGHT))
+
+    def __call__(self, sim: Simulation, controller) -> None:
+        p = np.array(sim.state.positions, dtype=float)
+        self.positions.append(p)
+        self.lightness.append(np.array(controller.lightness, dtype=float))
+        self.inside = self.inside and self._inside(p)
+
+    def __len__(self) -> int:
+        return len(self.lightness)
+
+    def episode(self, wall_time: float) -> Episode:
+        n = max(len(p) for p in self.positions)
+        positions = np.full((len(self.positions), n, 3), np.nan)
+        for k, p in enumerate(self.positions):
+            positions[k, : len(p)] = p
+        lightness = np.full((len(self.lightness), n), np.nan)
+        for k, values in enumerate(self.lightness):
+            lightness[k, : len(values)] = values
+        return Episode(self.strategy, self.seed, self.control_dt, positions, lightness, float(wall_time),
+                       self.inside, dict(self.extra))
 
 
 def simulate(
@@ -201,18 +303,9 @@ def simulate(
     stop_at_success: bool = False,
 ) -> Episode:
     """Run one search and record it; ``searchers`` only for the swarm (default 4)."""
-    controller = make_controller(strategy, texture)
-    if searchers is None:
-        searchers = DEFAULT_SEARCHERS if isinstance(controller, SwarmSearch) else 1
-    if not isinstance(controller, SwarmSearch) and searchers != 1:
-        raise FinkenError(f"--searchers is for the swarm strategy; {strategy!r} flies one finken")
-    if not 1 <= searchers <= MAX_SEARCHERS:
-        raise FinkenError(f"searchers {searchers} is out of range: 1 to {MAX_SEARCHERS}")
-    scene = landscape_scene(texture, margin)
-    sim = Simulation(scene, seed=seed, controller=controller)
-    starts = start_positions(sim, texture, searchers)
-    sim.add_finkens(starts)
-    sim.set_commands(throttle=controller.config.throttle_default)
+    sim, controller = start_search(texture, strategy, seed, searchers, margin)
+    searchers = sim.finken_count
+    scene = sim.scene
     steps = int(round(duration / sim.control_dt))
     positions = np.empty((steps + 1, searchers, 3))
     positions[0] = sim.state.positions
@@ -262,22 +355,23 @@ def path_picture(texture: FloorTexture, episode: Episode, title: str = "", dpi: 
     colours = ["tab:red", "tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:cyan", "tab:pink", "tab:olive"]
     for j in range(xy.shape[1]):
         colour = colours[j % len(colours)]
+        rows = np.flatnonzero(~np.isnan(xy[:, j, 0]))  # a searcher added while running joins late
         axes.plot(xy[:, j, 0], xy[:, j, 1], color=colour, linewidth=1.1, alpha=0.9, zorder=2)
-        axes.plot(*xy[0, j], marker="o", markersize=8, markerfacecolor="none", markeredgecolor=colour,
+        axes.plot(*xy[rows[0], j], marker="o", markersize=8, markerfacecolor="none", markeredgecolor=colour,
                   markeredgewidth=2, zorder=3, label="start" if j == 0 else None)
         axes.plot(*xy[-1, j], marker="X", markersize=9, color=colour, markeredgecolor="black", zorder=3,
                   label="end" if j == 0 else None)
     k = episode.success_step
     if k is not None:
-        best = int(np.argmax(episode.lightness[k]))
+        best = int(np.nanargmax(episode.lightness[k]))
         axes.plot(*xy[k + 1, best], marker="D", markersize=6, color="yellow", markeredgecolor="black", zorder=4,
                   label=f"lightness ≥ {SUCCESS} at {episode.time_to_success:.1f} s")
     if texture.goal is not None:
         axes.plot(*texture.goal, marker="*", markersize=15, color="gold", markeredgecolor="black", zorder=4,
                   label="goal (brightest pixel)")
     pad = 0.3
-    lo = np.minimum([x0, y0], xy.reshape(-1, 2).min(axis=0)) - pad
-    hi = np.maximum([x1, y1], xy.reshape(-1, 2).max(axis=0)) + pad
+    lo = np.minimum([x0, y0], np.nanmin(xy.reshape(-1, 2), axis=0)) - pad
+    hi = np.maximum([x1, y1], np.nanmax(xy.reshape(-1, 2), axis=0)) + pad
     axes.set_xlim(lo[0], hi[0])
     axes.set_ylim(lo[1], hi[1])
     axes.set_aspect("equal")
@@ -363,10 +457,14 @@ def _say(args, text: str) -> None:
 
 
 def run(args) -> int:
-    """``finken run landscape``: check everything, run headless, print, write ``path.png``."""
+    """``finken run landscape``: check everything, run (headless or live), print, write ``path.png``.
+
+    Returns 0, or 130 when the live view was stopped by Ctrl-C (its outputs are still
+    written, as ``finken run swarm`` does).
+    """
     seed = int(getattr(args, "seed", 0) or 0)
-    duration = getattr(args, "duration", None)
-    duration = DEFAULT_DURATION if duration is None else float(duration)
+    given_duration = getattr(args, "duration", None)
+    duration = DEFAULT_DURATION if given_duration is None else float(given_duration)
     if not (math.isfinite(duration) and duration > 0):
         raise FinkenError(f"duration {duration:g} s must be a positive number of seconds")
     strategy = getattr(args, "strategy", "spec")
@@ -391,11 +489,24 @@ def run(args) -> int:
         if path.exists() and not force:
             raise FinkenError(f"{str(path)!r} already exists; use --force to overwrite it")
     landscape_scene(texture, margin)  # refuses a bad margin before anything runs
-    if not getattr(args, "headless", True) and not getattr(args, "quiet", False):
-        print("finken: the live view is not available for the landscape yet; running headless", file=sys.stderr)
 
     quiet = bool(getattr(args, "quiet", False))
-    episode = simulate(texture, strategy, seed, duration, searchers, margin, progress=not quiet)
+    interrupted = False
+    if getattr(args, "headless", True):
+        episode = simulate(texture, strategy, seed, duration, searchers, margin, progress=not quiet)
+    else:  # the live view: until Ctrl-C, or --duration if given (the swarm's rule)
+        from ..viewer.live import run_landscape_live
+
+        initial = start_search(texture, strategy, seed, searchers, margin)  # refuses bad input before serving
+        live = run_landscape_live(args, texture, strategy, seed, searchers, margin, initial=initial)
+        episode, interrupted = live.episode, live.interrupted
+        if interrupted and not quiet:
+            print(f"finken: interrupted at {live.sim.time:.2f} s; the summary and outputs cover what was simulated",
+                  file=sys.stderr)
+        if not len(episode.lightness):
+            if not quiet:
+                print("finken: nothing was simulated; no files written", file=sys.stderr)
+            return 130 if interrupted else 0
     summary = {"scene": "landscape", "floor": texture.name, "floor_size_m": list(texture.size),
                "room_margin_m": margin, **episode.summary()}
     if texture.goal is not None:
@@ -415,16 +526,17 @@ def run(args) -> int:
         raise FinkenError(f"cannot create the output directory {str(out)!r}: {error.strerror or error}") from None
     check_output(files[0], force)
     write_files([(files[0], picture), (files[1], (json.dumps(summary, indent=2) + "\n").encode())], force)
+    code = 130 if interrupted else 0
     if quiet:
         for path in files:
             print(path)
-        return 0
+        return code
     _say(args, f"finken: landscape {texture.name} ({texture.shape[1]}x{texture.shape[0]} px on "
                f"{texture.size[0]:g} x {texture.size[1]:g} m), strategy {strategy}, "
                f"{episode.positions.shape[1]} searcher(s), seed {seed}")
     _say(args, f"  simulated {episode.duration:.1f} s in {episode.wall_time:.1f} s wall time")
     _say(args, f"  {success}")
-    _say(args, "  final lightness: " + ", ".join(f"{v:.3f}" for v in summary["final_lightness"])
+    _say(args, "  final lightness: " + ", ".join("–" if v is None else f"{v:.3f}" for v in summary["final_lightness"])
          + f" (best ever {summary['max_lightness']:.3f})")
     _say(args, f"  wrote {files[0]} and {files[1]}")
-    return 0
+    return code

@@ -1,4 +1,4 @@
-"""``finken run`` in the live view: the glue between the run command and the viewer.
+"""``finken run`` and ``finken run landscape`` in the live view: the glue between the run commands and the viewer.
 
 :func:`run_swarm_live` takes the simulation, behaviour, metrics recorder and optional
 recording that ``finken run`` has built, steps them in a :class:`SimulationRunner`
@@ -9,6 +9,13 @@ summary and outputs as after a headless run.
 
 Reset starts the scene again and the outputs cover the run since the last reset;
 with ``--record`` reset is off (a recording cannot start again).
+
+:func:`run_landscape_live` does the same for ``finken run landscape``: the search
+that :func:`finken.landscape.run.start_search` starts, shown by the landscape's
+scene adapter (:class:`~finken.viewer.scenes.LandscapeScene`: the textured floor,
+the paths, the lightness chart), recorded step by step as the headless run records
+it (:class:`~finken.landscape.run.SearchRecorder`), until Ctrl-C or ``--duration``;
+``finken run landscape`` then writes path.png and summary.json from that record.
 """
 
 from __future__ import annotations
@@ -63,6 +70,41 @@ def run_swarm_live(args, sim, behaviour, recorder, record, restart) -> LiveResul
     added = runner.sim.finken_count - state["start"]  # SPACE and --add-every
     return LiveResult(runner.sim, runner.behaviour, state["recorder"], interrupted, added,
                       state["failed"], time.perf_counter() - start)
+
+
+@dataclass
+class LandscapeLiveResult:
+    sim: Any
+    behaviour: Any
+    episode: Any  # finken.landscape.run.Episode, since the start or the last Reset
+    interrupted: bool
+
+
+def run_landscape_live(args, texture, strategy: str, seed: int, searchers: int | None, margin: float,
+                       initial: tuple[Any, Any] | None = None) -> LandscapeLiveResult:
+    """Serve the landscape search until Ctrl-C, or ``args.duration`` simulated seconds if given."""
+    from ..landscape.run import SearchRecorder, start_search
+    from .scenes import LandscapeScene
+
+    def restart() -> tuple[Any, Any]:
+        return start_search(texture, strategy, seed, searchers, margin)
+
+    sim, controller = initial if initial is not None else restart()
+    state = {"recorder": SearchRecorder(sim, strategy, controller)}
+
+    def on_step(sim, behaviour) -> None:
+        state["recorder"](sim, behaviour)
+
+    def on_reset(sim, behaviour) -> None:
+        state["recorder"] = SearchRecorder(sim, strategy, behaviour)
+
+    runner = SimulationRunner(restart, initial=(sim, controller), duration=getattr(args, "duration", None),
+                              on_step=on_step, on_reset=on_reset, adapter=LandscapeScene(texture, strategy, seed))
+    start = time.perf_counter()
+    interrupted = serve(runner, getattr(args, "host", DEFAULT_HOST), getattr(args, "port", DEFAULT_PORT),
+                        quiet=getattr(args, "quiet", False))
+    episode = state["recorder"].episode(time.perf_counter() - start)
+    return LandscapeLiveResult(runner.sim, runner.behaviour, episode, interrupted)
 
 
 def restart_swarm(scene, finkens: int, seed: int, config) -> tuple[Any, Any]:

@@ -9,7 +9,8 @@ small command on a queue; the simulation thread applies queued commands between 
 control steps, so a simulation is never touched by two threads at once.
 
 After each step the thread publishes an immutable :class:`Snapshot` (positions,
-orientations, readings, per-finken state, SSE/MSE, counters). A viewer reads
+orientations, readings, per-finken state, SSE/MSE, the scene's chart numbers,
+counters, and for a scene that wants them each finken's path so far). A viewer reads
 :meth:`SimulationRunner.latest` whenever it wants to draw; it never waits for the
 simulation and the simulation never waits for it. A slow viewer just sees fewer
 snapshots: nothing is queued.
@@ -21,15 +22,22 @@ speed) it re-anchors instead of trying to catch up in a burst, so the reported
 real-time factor then says honestly how fast it can go. Pause, resume, a speed
 change and a reset re-anchor too.
 
-Finken states (for colours), per step:
+What is scene-specific — the chart's numbers, the status line, the sliders, what
+SPACE does, the states — comes from a *scene adapter* (:mod:`.scenes`; the default
+:class:`~finken.viewer.scenes.SwarmScene`, the original swarm scene).
+
+Finken states (for colours), per step, in the swarm scene:
 
 * ``CRASHED`` — in contact with another finken, a wall or the floor in the last
-  :data:`CRASH_MEMORY` simulated seconds (or lying on the floor);
+  :data:`CRASH_MEMORY` simulated seconds (or lying on the floor) — in every scene;
 * ``TURNING`` — the behaviour's ``errors.yaw_change_required`` (turning away from a wall);
 * ``STABLE`` — the behaviour's stable test: a bottom reading and the height within
   ``height.stability_range`` of ``height.value``, not turning;
 * ``SETTLING`` — anything else (climbing to height, no bottom reading, or a
   behaviour without those errors).
+
+In the landscape scene ``STABLE`` is a searcher on the goal, ``SETTLING`` one still
+searching (:class:`~finken.viewer.scenes.LandscapeScene`).
 """
 
 from __future__ import annotations
@@ -42,7 +50,7 @@ import threading
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -88,6 +96,11 @@ TUNABLE: dict[str, tuple[str, float, float, float]] = {
 
 #: SSE/MSE history kept for the chart: one sample per step, thinned to this many.
 HISTORY_POINTS = 4000
+#: Paths (scenes with ``trails``): points kept for all finkens together (at least
+#: TRAIL_MIN_POINTS each); a finken's path gains a point when it has moved TRAIL_STEP metres.
+TRAIL_POINTS = 4000
+TRAIL_MIN_POINTS = 200
+TRAIL_STEP = 0.02
 
 
 @dataclass(frozen=True)
@@ -112,6 +125,9 @@ class Snapshot:
     speed: float | None
     running: bool  # False once the thread has stopped
     message: str  # the last notice for the user ("" if none)
+    metrics: tuple[float, ...] = ()  # the scene's chart numbers now (SSE, MSE for the swarm)
+    info: dict = field(default_factory=dict)  # the scene's per-run numbers (its status line)
+    trails: tuple[np.ndarray, ...] | None = None  # (k, 3) path per finken, ids order; None: not kept
 
     @property
     def finken_count(self) -> int:
@@ -135,7 +151,8 @@ class SimulationRunner:
     and again on :meth:`reset`. The simulation's own ``controller`` is the behaviour.
     ``on_step(sim, behaviour)`` is called in the simulation thread after every step
     (a metrics recorder, a recording); ``on_reset(sim, behaviour)`` after a reset.
-    ``duration`` (simulated seconds) stops the thread when reached.
+    ``duration`` (simulated seconds) stops the thread when reached. ``adapter`` is
+    the scene's (:mod:`.scenes`; default the swarm scene).
     """
 
     def __init__(
@@ -149,7 +166,11 @@ class SimulationRunner:
         on_reset: StepHook | None = None,
         initial: tuple[Any, Any] | None = None,
         allow_reset: bool = True,
+        adapter=None,
     ) -> None:
+        from .scenes import SwarmScene
+
+        self.adapter = adapter if adapter is not None else SwarmScene()
         self._factory = factory
         self.sim, self.behaviour = initial if initial is not None else factory()
         self.allow_reset = bool(allow_reset)
@@ -164,7 +185,8 @@ class SimulationRunner:
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._lock = threading.Lock()  # guards the config target and the history
-        self._config_target = getattr(self.behaviour, "config", None)
+        # only a scene with sliders tunes its behaviour's configuration
+        self._config_target = getattr(self.behaviour, "config", None) if self.adapter.tunable else None
         self._thread: threading.Thread | None = None
         self._pending_adds = 0  # SPACE while running: applied right after the next step
         self._pending_flushes: list[threading.Event] = []
@@ -220,7 +242,9 @@ class SimulationRunner:
     # Each method validates its argument in the caller's thread (raising FinkenError)
     # and queues a command; the simulation thread applies it between two steps.
     def add_finken(self) -> None:
-        """Add one finken by the original placement rule (the original's SPACE key)."""
+        """Add one finken by the scene's rule (swarm: the original placement rule, the original's SPACE key)."""
+        if self.adapter.add_refusal:
+            raise FinkenError(self.adapter.add_refusal)
         self._submit("add")
 
     def set_paused(self, paused: bool) -> None:
@@ -242,17 +266,16 @@ class SimulationRunner:
         self._submit("reset")
 
     def set_parameter(self, key: str, value: Any) -> Any:
-        """Change one tunable behaviour parameter (see :data:`TUNABLE`) of the running behaviour.
+        """Change one tunable behaviour parameter (the scene's; swarm: :data:`TUNABLE`) of the running behaviour.
 
         The value is checked against the parameter's range and the configuration's own
         rules (e.g. ``b > a``) against the newest accepted configuration; a bad one
         raises FinkenError and changes nothing. Returns the new configuration.
         """
-        from ..swarm.config import with_value
-
-        if not isinstance(key, str) or key not in TUNABLE:
-            raise FinkenError(f"{key!r} is not a tunable parameter (tunable: {', '.join(TUNABLE)})")
-        label, low, high, _step = TUNABLE[key]
+        tunable = self.adapter.tunable
+        if not isinstance(key, str) or key not in tunable:
+            raise FinkenError(f"{key!r} is not a tunable parameter (tunable: {', '.join(tunable) or 'none'})")
+        _label, low, high, _step = tunable[key]
         if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
             raise FinkenError(f"{key} = {value!r} must be a finite number")
         value = float(value)
@@ -263,7 +286,7 @@ class SimulationRunner:
                 raise FinkenError("the running behaviour has no configuration to tune")
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                config = with_value(self._config_target, key, value)
+                config = self.adapter.with_value(self._config_target, key, value)
             self._config_target = config
             self._submit("config", config)
         for warning in caught:
@@ -272,7 +295,7 @@ class SimulationRunner:
 
     def parameter(self, key: str) -> float:
         """The newest accepted value of a tunable parameter."""
-        if key not in TUNABLE:
+        if key not in self.adapter.tunable:
             raise FinkenError(f"{key!r} is not a tunable parameter")
         with self._lock:
             node = self._config_target
@@ -298,15 +321,16 @@ class SimulationRunner:
             self._apply_commands()
         return done.wait(timeout)
 
-    def history(self, max_points: int = 600) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Simulated time, SSE and MSE of every step so far, thinned to ``max_points``."""
+    def history(self, max_points: int = 600) -> tuple[np.ndarray, ...]:
+        """Simulated time and the scene's chart numbers (swarm: SSE, MSE) of every step so far,
+        thinned to ``max_points``."""
         with self._lock:
             n = self._history_size
-            t, sse, mse = (a[:n].copy() for a in self._history)
+            columns = tuple(a[:n].copy() for a in self._history)
         if n > max_points:
             keep = np.unique(np.linspace(0, n - 1, max_points).round().astype(np.int64))
-            t, sse, mse = t[keep], sse[keep], mse[keep]
-        return t, sse, mse
+            columns = tuple(a[keep] for a in columns)
+        return columns
 
     def _submit(self, name: str, value: Any = None) -> None:
         self._commands.put(_Command(name, value))
@@ -328,6 +352,7 @@ class SimulationRunner:
 
     def _loop(self) -> None:
         self._anchor()
+        self._publish()  # running (a runner started paused says so at once, not "stopped")
         while not self._stop.is_set():
             changed = self._apply_commands()
             if changed:
@@ -437,7 +462,7 @@ class SimulationRunner:
         return True
 
     def _add(self) -> None:
-        finken_id = self.sim.add_finken()
+        finken_id = self.adapter.add_finken(self.sim)
         x, y, z = (float(v) for v in self.sim.state.positions[-1])
         self._note(f"added finken {finken_id} at ({x:g}, {y:g}, {z:g})")
         self._track_ids()
@@ -450,8 +475,12 @@ class SimulationRunner:
         self._previous_walls = np.zeros(0, dtype=np.int64)
         self._collisions = 0
         self._wall_contacts = 0
+        self._trails = Trails() if self.adapter.trails else None
+        if self._trails is not None:
+            self._trails.update(self.sim.ids, self.sim.state.positions)
+        self.adapter.reset(self.sim, self.behaviour)
         with self._lock:
-            self._history = tuple(np.zeros(1024) for _ in range(3))
+            self._history = tuple(np.zeros(1024) for _ in range(1 + len(self.adapter.series)))
             self._history_size = 0
         self._last_publish = -math.inf
         self._rate_samples = [(time.perf_counter(), self.sim.time)]
@@ -470,7 +499,7 @@ class SimulationRunner:
         self._track_ids_list, self._last_contact = ids, fresh
 
     def _track(self, sim, behaviour) -> None:
-        """Contacts, collision counts and the SSE/MSE history of the step just taken."""
+        """Contacts, collision counts, paths and the chart history of the step just taken."""
         self._track_ids()
         ids = self._track_ids_list
         contacts = sim.contacts()
@@ -485,34 +514,27 @@ class SimulationRunner:
         touching = np.unique(np.concatenate([pairs.ravel(), floors, walls]))
         if len(touching):
             self._last_contact[np.isin(ids, touching)] = sim.time
-        sse, mse = _metrics(behaviour)
+        if self._trails is not None:
+            self._trails.update(ids, positions)
+        values = tuple(float(v) for v in self.adapter.metrics(sim, behaviour))
+        self.adapter.track(sim, behaviour, values)
         with self._lock:
             size = self._history_size
             if size == len(self._history[0]):
                 capacity = size if size >= 4 * HISTORY_POINTS else 2 * size
                 kept = [a[:size:2] for a in self._history] if size >= 4 * HISTORY_POINTS else self._history
                 size = len(kept[0])  # above the bound, every other sample is dropped: bounded memory
-                grown = tuple(np.zeros(capacity) for _ in range(3))
+                grown = tuple(np.zeros(capacity) for _ in self._history)
                 for target, source in zip(grown, kept):
                     target[:size] = source
                 self._history = grown
-            self._history[0][size], self._history[1][size], self._history[2][size] = sim.time, sse, mse
+            for column, value in zip(self._history, (sim.time, *values)):
+                column[size] = value
             self._history_size = size + 1
 
     def _states(self, sim, behaviour) -> np.ndarray:
         n = sim.finken_count
-        states = np.full(n, SETTLING, dtype=np.uint8)
-        errors = getattr(behaviour, "errors", None)
-        config = getattr(behaviour, "config", None)
-        if errors is not None and len(getattr(errors, "z", ())) == n:
-            turning = np.asarray(errors.yaw_change_required, dtype=bool)
-            z = np.asarray(errors.z, dtype=float)
-            band = getattr(getattr(config, "height", None), "stability_range", None)
-            if band is not None:
-                with np.errstate(invalid="ignore"):
-                    stable = ~np.isnan(z) & (np.abs(z) < band) & ~turning
-                states[stable] = STABLE
-            states[turning] = TURNING
+        states = np.asarray(self.adapter.states(sim, behaviour), dtype=np.uint8).copy()
         if len(self._last_contact) == n:
             radius = sim.airframe.collision_radius
             low = sim.state.positions[:, 2] < 2.0 * radius
@@ -525,6 +547,7 @@ class SimulationRunner:
         state = sim.state
         readings = sim.sense()  # cached: the behaviour reuses it at the next step
         sse, mse = _metrics(behaviour)
+        trails = None if self._trails is None else self._trails.paths(state.ids, state.positions)
         samples = self._rate_samples
         if self.paused or len(samples) < 2 or samples[-1][0] <= samples[0][0]:
             rtf = 0.0
@@ -551,6 +574,9 @@ class SimulationRunner:
             speed=self.speed,
             running=self.running if running is None else running,
             message=self._message,
+            metrics=tuple(float(v) for v in self.adapter.metrics(sim, behaviour)),
+            info=dict(self.adapter.info(sim, behaviour)),
+            trails=trails,
         )
 
 
@@ -574,11 +600,57 @@ def swarm_factory(scene=None, finkens: int = 4, seed: int = 0, config=None, heig
     return factory
 
 
+class Trails:
+    """Each finken's path so far, bounded (see :data:`TRAIL_POINTS`).
+
+    A finken's path gains its position when it has moved :data:`TRAIL_STEP` from the
+    path's last point; when a path holds more than its share of :data:`TRAIL_POINTS`
+    (at least :data:`TRAIL_MIN_POINTS`), every other point is dropped and that path's
+    step doubles, so a long run keeps its whole path at an even, coarser spacing.
+    Finkens are known by id.
+    """
+
+    def __init__(self, points: int = TRAIL_POINTS, min_points: int = TRAIL_MIN_POINTS,
+                 step: float = TRAIL_STEP) -> None:
+        self.points, self.min_points, self.step = int(points), int(min_points), float(step)
+        self._paths: dict[int, np.ndarray] = {}
+        self._sizes: dict[int, int] = {}
+        self._steps: dict[int, float] = {}  # squared step of each path
+
+    def update(self, ids: np.ndarray, positions: np.ndarray) -> None:
+        share = max(self.min_points, self.points // max(len(ids), 1))
+        for finken_id, p in zip(ids.tolist(), np.asarray(positions, dtype=float)):
+            path, size = self._paths.get(finken_id), self._sizes.get(finken_id, 0)
+            if path is None:
+                path = np.empty((64, 3))
+                self._steps[finken_id] = self.step * self.step
+            elif np.sum((path[size - 1] - p) ** 2) < self._steps[finken_id]:
+                continue  # has not moved far enough
+            if size == len(path):
+                path = np.concatenate([path, np.empty_like(path)])
+            path[size] = p
+            size += 1
+            if size > share:  # over its share: every other point (the last one stays)
+                kept = np.concatenate([path[: size - 1 : 2], path[size - 1 : size]])
+                size = len(kept)
+                path[:size] = kept
+                self._steps[finken_id] *= 4.0  # twice the distance: new points as sparse as the kept ones
+            self._paths[finken_id], self._sizes[finken_id] = path, size
+
+    def paths(self, ids: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Copies, one (k, 3) per finken of ``ids``, each ending at its position now."""
+        out = []
+        for finken_id, p in zip(ids.tolist(), np.asarray(positions, dtype=float)):
+            size = self._sizes.get(finken_id, 0)
+            path = self._paths[finken_id][:size] if size else np.zeros((0, 3))
+            out.append(path.copy() if size and np.array_equal(path[-1], p) else np.concatenate([path, p[None]]))
+        return tuple(out)
+
+
 def _metrics(behaviour) -> tuple[float, float]:
-    try:
-        return float(behaviour.sse()), float(behaviour.mse())
-    except (AttributeError, TypeError):
-        return math.nan, math.nan
+    from .scenes import swarm_metrics
+
+    return swarm_metrics(behaviour)
 
 
 def _check_speed(speed: Any) -> float | None:
@@ -601,5 +673,6 @@ __all__ = [
     "TURNING",
     "SimulationRunner",
     "Snapshot",
+    "Trails",
     "swarm_factory",
 ]

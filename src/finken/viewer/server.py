@@ -2,18 +2,30 @@
 
 `viser <https://viser.studio>`_ serves its own web client (it ships inside the
 wheel: no JavaScript toolchain) and keeps the scene and GUI state on the server.
-:class:`LiveView` builds, once, the room (walls, floor, the landscape texture if the
-scene has one) and the control panel, then a drawing thread runs at ≤ ``fps``:
+:class:`LiveView` builds, once, the room (walls, floor, the landscape texture and
+its goal if the scene has one) and the control panel, then a drawing thread runs at
+≤ ``fps``:
 
 * it reads the runner's newest :class:`~finken.viewer.loop.Snapshot` (never waits
   for the simulation) and, if it changed, updates the **one batched mesh** that
   holds every finken — positions, orientations and per-finken colours as three
   array properties of one scene node, sent together in one websocket frame
   (``server.atomic()``) — plus the sensor readings (one line-segment node) or
-  cones (one more batched mesh), the status line and, twice a second, the chart;
+  cones (one more batched mesh), the status line and, twice a second, the chart
+  and (scenes that keep them) every finken's path so far (one line-segment node);
 * viser replaces a not-yet-sent update of the same property by the newer one, so a
   browser that reads slowly gets fewer frames, never a backlog; each connected
   browser has its own sender, and a new one gets the current state at once.
+
+What differs between scenes — the chart's series, the scene's part of the status
+line, the legend, the sliders, whether SPACE adds a finken, the paths — comes from
+the runner's scene adapter (:mod:`.scenes`); without one (a replay) it is the swarm's.
+
+The landscape texture lies as :mod:`finken.landscape.floor` maps it: seen from
+above (x right, y up) it looks as in an image viewer, pixel (0, 0) in the
+(−X/2, +Y/2) corner. viser's image node shows an image in its local x-y plane with
+row 0 toward local −y (its plane is turned half a turn about x); the node is turned
+back by half a turn about x, so row 0 lies toward +y and the picture faces up.
 
 Keys: SPACE and P are viser *commands* with hotkeys (``gui.add_command``): the
 client's own keyboard handler (Mantine's ``useHotkeys``, which ignores keys typed
@@ -46,8 +58,9 @@ import numpy as np
 
 from ..frames import SENSOR_AXES_BODY, rotation_from_quat
 from ..sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_WALL
-from .loop import CRASHED, SETTLING, SPEEDS, STABLE, STATE_NAMES, TUNABLE, TURNING, SimulationRunner, Snapshot
+from .loop import CRASHED, SETTLING, SPEEDS, STABLE, TURNING, SimulationRunner, Snapshot
 from .meshes import SIDE_SENSOR_QUATS, cone_mesh, finken_mesh, quat_multiply
+from .scenes import SwarmScene
 
 log = logging.getLogger("finken.viewer")
 
@@ -55,6 +68,11 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 DEFAULT_FPS = 30.0
 CHART_INTERVAL = 0.5  # seconds between chart updates
+TRAIL_INTERVAL = 0.25  # seconds between path updates
+#: The paths lie this high above the floor (over the texture at 3 mm).
+TRAIL_HEIGHT = 0.012
+#: Largest side of the floor texture sent to the browser (pixels); larger ones are averaged down.
+TEXTURE_SIDE = 2048
 SENSOR_MODES = ("readings", "cones", "off")
 
 #: Colours (RGB 0–255) of the finken states; the legend in the panel uses the same.
@@ -66,6 +84,10 @@ STATE_COLOURS[CRASHED] = (215, 20, 20)
 #: Reading lines by what the sensor hit (side sensors), and the bottom ray.
 HIT_COLOURS = {HIT_FINKEN: (200, 40, 200), HIT_WALL: (240, 120, 20), HIT_FLOOR: (120, 120, 120)}
 BOTTOM_COLOUR = (150, 150, 150)
+#: Path colours, one per finken in order (matplotlib's tab colours, as in the landscape's path.png).
+TRAIL_COLOURS = np.array([(214, 39, 40), (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189),
+                          (23, 190, 207), (227, 119, 194), (188, 189, 34)], dtype=np.uint8)
+GOAL_COLOUR = (255, 200, 0)
 
 
 def is_loopback(host: str) -> bool:
@@ -140,6 +162,7 @@ class LiveView:
         if sensors not in SENSOR_MODES:
             raise ValueError(f"sensors = {sensors!r} must be one of {', '.join(SENSOR_MODES)}")
         self.runner = runner
+        self.adapter = getattr(runner, "adapter", None) or SwarmScene()
         self.host = host
         self.fps = float(fps)
         self.sensors = sensors
@@ -152,7 +175,10 @@ class LiveView:
         self._thread: threading.Thread | None = None
         self._drawn_serial = -1
         self._last_chart = -math.inf
+        self._last_trails = -math.inf
+        self._chart_serial = self._trails_serial = -1
         self._cones = None
+        self._trails = None
         self.frames = 0  # frames drawn (finken updates queued)
         self.draw_seconds = 0.0  # time spent drawing them (this thread)
         with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: we print the URL ourselves
@@ -247,16 +273,29 @@ class LiveView:
         s.configure_default_lights(True, cast_shadow=False)  # shadows cost much in software WebGL
         lo, hi = scene.wall_boxes()
         fx, fy = scene.floor_size
-        s.add_box("/room/floor", color=(225, 225, 220), dimensions=(fx, fy, 0.02), position=(0.0, 0.0, -0.011),
-                  cast_shadow=False)
-        s.add_grid("/room/grid", width=fx, height=fy, cell_size=1.0, section_size=5.0, position=(0.0, 0.0, 0.001),
-                   cell_color=(190, 190, 185), section_color=(150, 150, 145), shadow_opacity=0.0)
         texture = getattr(scene, "floor_texture", None)
+        # around a landscape picture the floor is plain at the texture's base lightness (what a searcher reads there)
+        floor = (225, 225, 220) if texture is None else (round(texture.base_lightness * 255),) * 3
+        s.add_box("/room/floor", color=floor, dimensions=(fx, fy, 0.02), position=(0.0, 0.0, -0.011),
+                  cast_shadow=False)
+        if floor[0] >= 128:
+            cell, section = (190, 190, 185), (150, 150, 145)
+        else:  # faint lines on a dark plain floor
+            cell, section = (floor[0] + 45,) * 3, (floor[0] + 75,) * 3
+        s.add_grid("/room/grid", width=fx, height=fy, cell_size=1.0, section_size=5.0, position=(0.0, 0.0, 0.001),
+                   cell_color=cell, section_color=section, shadow_opacity=0.0)
         if texture is not None:
-            grey = np.clip(np.asarray(texture.lightness) * 255.0, 0, 255).astype(np.uint8)
             X, Y = texture.size
-            s.add_image("/room/landscape", np.repeat(grey[:, :, None], 3, axis=2), render_width=X, render_height=Y,
-                        format="png", position=(0.0, 0.0, 0.003), cast_shadow=False)
+            # half a turn about x: row 0 toward +y, facing up (the mapping of the module docs)
+            s.add_image("/room/landscape", texture_image(texture.lightness), render_width=X, render_height=Y,
+                        format="png", wxyz=(0.0, 1.0, 0.0, 0.0), position=(0.0, 0.0, 0.003),
+                        cast_shadow=False, receive_shadow=False)
+            if texture.goal is not None:
+                gx, gy = texture.goal
+                s.add_icosphere("/room/goal", radius=0.1, color=GOAL_COLOUR, position=(gx, gy, 0.6),
+                                cast_shadow=False, receive_shadow=False)
+                s.add_line_segments("/room/goal-pole", np.array([[[gx, gy, 0.0], [gx, gy, 0.6]]]), GOAL_COLOUR,
+                                    thickness=4.0, thickness_units="screen")
         for k, name in enumerate(("wall-x", "wall+x", "wall-y", "wall+y")):
             size, centre = hi[k] - lo[k], (hi[k] + lo[k]) / 2
             s.add_box(f"/room/{name}", color=(205, 195, 175), dimensions=tuple(size), position=tuple(centre),
@@ -271,10 +310,18 @@ class LiveView:
         )
         self._readings = s.add_line_segments("/readings", np.zeros((1, 2, 3)), np.zeros((1, 2, 3), dtype=np.uint8),
                                              thickness=2.0, thickness_units="screen", visible=False)
+        if self.adapter.trails:
+            self._trails = s.add_line_segments("/paths", np.zeros((1, 2, 3)), np.zeros((1, 2, 3), dtype=np.uint8),
+                                               thickness=3.0, thickness_units="screen", visible=False)
         hx, hy = scene.half_extent
         reach = float(max(hx, hy))
-        self.server.initial_camera.position = (0.0, -1.75 * reach, 1.3 * reach)
-        self.server.initial_camera.look_at = (0.0, 0.0, 0.8)
+        if texture is not None:  # the picture from above and in front, filling most of the view
+            reach = float(max(texture.size)) / 2 + 1.5
+            self.server.initial_camera.position = (0.0, -1.2 * reach, 1.75 * reach)
+            self.server.initial_camera.look_at = (0.0, -0.1 * reach, 0.0)
+        else:
+            self.server.initial_camera.position = (0.0, -1.75 * reach, 1.3 * reach)
+            self.server.initial_camera.look_at = (0.0, 0.0, 0.8)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
 
     # -------------------------------------------------------------------- GUI
@@ -282,19 +329,16 @@ class LiveView:
         gui = self.server.gui
         self._status = gui.add_markdown("starting …")
         self._notice = gui.add_markdown(" ")
+        adapter = self.adapter
+        lines = tuple(options for options, _value in adapter.chart_lines)
         self._chart = gui.add_uplot(
-            data=(np.zeros(1), np.zeros(1), np.zeros(1)),
-            series=(
-                {"label": "t (s)"},
-                {"label": "SSE (m²)", "stroke": "#d9480f", "width": 2, "scale": "sse"},
-                {"label": "MSE (m²)", "stroke": "#1971c2", "width": 2, "scale": "mse"},
-            ),
-            scales={"x": {"time": False}, "sse": {"auto": True}, "mse": {"auto": True}},
-            axes=({}, {"scale": "sse", "label": "SSE"}, {"scale": "mse", "side": 1, "label": "MSE", "grid": {"show": False}}),
-            title="SSE / MSE", aspect=1.8,
+            data=tuple(np.zeros(1) for _ in range(1 + len(adapter.series) + len(lines))),
+            series=({"label": "t (s)"}, *adapter.series, *lines),
+            scales=adapter.chart_scales, axes=adapter.chart_axes, title=adapter.chart_title, aspect=1.8,
         )
         with gui.add_folder("Simulation"):
-            self._add_button = gui.add_button("Add finken (SPACE)")
+            self._add_button = gui.add_button("Add finken (SPACE)", disabled=bool(adapter.add_refusal),
+                                              hint=adapter.add_refusal)
             self._pause_button = gui.add_button("Pause (P)")
             self._reset_button = gui.add_button("Reset")
             speed_label = next((k for k, v in SPEEDS.items() if v == self.runner.speed), None)
@@ -327,8 +371,9 @@ class LiveView:
         self._sensor_mode.on_update(lambda event: self._force.set())
         self._scale.on_update(self._on_scale)
 
-        if self._time is None:
-            add = gui.add_command("Add finken", description="by the original placement rule", hotkey="space")
+        if self._time is None and not adapter.add_refusal:
+            add = gui.add_command("Add finken", description="by the original placement rule"
+                                  if adapter.name == "swarm" else f"by the {adapter.name} scene's rule", hotkey="space")
             add.on_trigger(lambda event: self._command(self.runner.add_finken))
         pause = gui.add_command("Pause / resume", hotkey="P")
         pause.on_trigger(lambda event: self._command(self.runner.toggle_pause))
@@ -337,24 +382,23 @@ class LiveView:
 
         self._sliders: dict[str, Any] = {}
         config = self.runner.config
-        if config is not None:
-            groups = (("Attraction–repulsion", "attraction_repulsion."), ("PID gains", "pid."))
-            for title, prefix in groups:
-                with gui.add_folder(title, expand_by_default=prefix != "pid."):
-                    for key, (label, low, high, step) in TUNABLE.items():
+        if config is not None and adapter.tunable:
+            for title, prefix, expand in adapter.slider_groups:
+                with gui.add_folder(title, expand_by_default=expand):
+                    for key, (label, low, high, step) in adapter.tunable.items():
                         if not key.startswith(prefix):
                             continue
                         value = self.runner.parameter(key)
                         slider = gui.add_slider(label, min(low, value), max(high, value), step, value,
-                                                hint=f"swarm config {key}")
+                                                hint=f"{adapter.name} config {key}")
                         self._register_input(slider, _number_in(min(low, value), max(high, value)))
                         slider.on_update(self._slider_callback(key, slider))
                         self._sliders[key] = slider
         legend = " · ".join(
-            f'<span style="color:rgb{tuple(int(c) for c in STATE_COLOURS[k])}">■</span> {STATE_NAMES[k]}'
-            for k in (STABLE, TURNING, CRASHED, SETTLING)
+            f'<span style="color:rgb{tuple(int(c) for c in STATE_COLOURS[k])}">■</span> {adapter.state_names[k]}'
+            for k in adapter.legend
         )
-        keys = "P pauses" if self._time is not None else "SPACE adds a finken · P pauses"
+        keys = "P pauses" if self._time is not None else adapter.keys_help
         gui.add_html(f"<div style='font-size:0.85em;padding:0 0.5em'>{legend}<br>"
                      f"{keys} · Ctrl+K lists the commands</div>")
 
@@ -414,23 +458,39 @@ class LiveView:
             self._stop.wait(max(delay, 0.0))
 
     def draw_once(self, force: bool = False) -> bool:
-        """Draw the newest snapshot if it is new (or ``force``); True if a frame was queued."""
+        """Draw the newest snapshot if it is new (or ``force``); True if anything was queued.
+
+        The chart (and the paths) are redrawn at most every :data:`CHART_INTERVAL`
+        (:data:`TRAIL_INTERVAL`) seconds, and also once more after the snapshots stop
+        (pause, the end), so a paused view shows them up to the moment it stopped.
+        """
         snapshot = self.runner.latest()
         force = force or self._force.is_set()
-        if not force and snapshot.serial == self._drawn_serial:
+        now = time.perf_counter()
+        fresh = force or snapshot.serial != self._drawn_serial
+        chart = snapshot.serial != self._chart_serial and (force or now - self._last_chart >= CHART_INTERVAL)
+        trails = self._trails is not None and snapshot.serial != self._trails_serial and (
+            force or now - self._last_trails >= TRAIL_INTERVAL)
+        if not (fresh or chart or trails):
             return False
         if not force and self.client_count() == 0:
             return False  # nobody watching: a browser that connects is drawn at once
         self._force.clear()
         start = time.perf_counter()
         with self.server.atomic():
-            self._draw_finkens(snapshot)
-            self._draw_sensors(snapshot)
-            self._draw_status(snapshot)
-            if time.perf_counter() - self._last_chart >= CHART_INTERVAL:
+            if fresh:
+                self._draw_finkens(snapshot)
+                self._draw_sensors(snapshot)
+                self._draw_status(snapshot)
+            if chart:
                 self._draw_chart()
-        self._drawn_serial = snapshot.serial
-        self.frames += 1
+                self._chart_serial = snapshot.serial
+            if trails:
+                self._draw_trails(snapshot)
+                self._trails_serial = snapshot.serial
+        if fresh:
+            self._drawn_serial = snapshot.serial
+            self.frames += 1
         self.draw_seconds += time.perf_counter() - start
         return True
 
@@ -506,12 +566,10 @@ class LiveView:
         else:
             label = next((k for k, v in SPEEDS.items() if v == snap.speed), None)
             state = "running " + (label if label is not None else f"{snap.speed:g}×")
-        mse = "–" if math.isnan(snap.mse) else f"{snap.mse:.3f}"
-        sse = "–" if math.isnan(snap.sse) else f"{snap.sse:.2f}"
+        scene = self.adapter.status(snap)
         self._status.content = (
             f"**sim time** {snap.time:.2f} s · **real-time factor** {snap.real_time_factor:.2f} · "
-            f"**finkens** {snap.finken_count} · **collisions** {snap.collisions} "
-            f"(walls {snap.wall_contacts}) · SSE {sse} · MSE {mse} · **{state}**"
+            f"**finkens** {snap.finken_count} · " + (f"{scene} · " if scene else "") + f"**{state}**"
         )
         if self._time is not None and time.perf_counter() - self._last_time_sync > 0.25:
             self._last_time_sync = time.perf_counter()
@@ -525,10 +583,44 @@ class LiveView:
 
     def _draw_chart(self) -> None:
         self._last_chart = time.perf_counter()
-        t, sse, mse = self.runner.history(600)
+        t, *values = self.runner.history(600)
         if len(t) < 2:
             return
-        self._chart.data = (t, np.nan_to_num(sse), np.nan_to_num(mse))
+        lines = tuple(np.full(len(t), value) for _options, value in self.adapter.chart_lines)
+        self._chart.data = (t, *(np.nan_to_num(v) for v in values), *lines)
+
+    def _draw_trails(self, snap: Snapshot) -> None:
+        """Every finken's path so far as one line-segment node, on the floor, one colour per finken."""
+        self._last_trails = time.perf_counter()
+        paths = snap.trails or ()
+        segments, colours = [], []
+        for k, path in enumerate(paths):
+            if len(path) < 2:
+                continue
+            segment = np.stack([path[:-1], path[1:]], axis=1)
+            segments.append(segment)
+            colours.append(np.broadcast_to(TRAIL_COLOURS[k % len(TRAIL_COLOURS)], segment.shape))
+        if not segments:
+            self._trails.visible = False
+            return
+        points = np.concatenate(segments).astype(np.float32)
+        points[:, :, 2] = TRAIL_HEIGHT
+        self._trails.points = points
+        self._trails.colors = np.concatenate(colours).astype(np.uint8)
+        self._trails.visible = True
+
+
+def texture_image(lightness: np.ndarray, side: int = TEXTURE_SIDE) -> np.ndarray:
+    """(h, w, 3) uint8 grey of a lightness image, averaged down by whole blocks to ≤ ``side`` pixels a side."""
+    values = np.asarray(lightness, dtype=np.float64)
+    h, w = values.shape
+    fy, fx = -(-h // side), -(-w // side)  # block size (ceil): a whole number of pixels
+    if fy > 1 or fx > 1:
+        H, W = -(-h // fy) * fy, -(-w // fx) * fx
+        padded = np.pad(values, ((0, H - h), (0, W - w)), mode="edge")
+        values = padded.reshape(H // fy, fy, W // fx, fx).mean(axis=(1, 3))
+    grey = np.clip(np.round(values * 255.0), 0, 255).astype(np.uint8)
+    return np.repeat(grey[:, :, None], 3, axis=2)
 
 
 # -------------------------------------------------------------- validators
@@ -575,7 +667,8 @@ def serve(runner: SimulationRunner, host: str = DEFAULT_HOST, port: int = DEFAUL
     interrupted = False
     try:
         if not quiet:
-            print(f"finken: live view at {view.url} — SPACE adds a finken, P pauses; Ctrl-C stops", flush=True)
+            keys = view.adapter.keys_help.replace(" · ", ", ")
+            print(f"finken: live view at {view.url} — {keys}; Ctrl-C stops", flush=True)
         if not is_loopback(host):
             log.warning("finken viewer: warning: listening on %s, so other machines can reach the view "
                         "and change the simulation", host)
@@ -593,4 +686,4 @@ def serve(runner: SimulationRunner, host: str = DEFAULT_HOST, port: int = DEFAUL
     return interrupted
 
 
-__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "LiveView", "STATE_COLOURS", "is_loopback", "serve"]
+__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "STATE_COLOURS", "LiveView", "is_loopback", "serve", "texture_image"]
