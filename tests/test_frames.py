@@ -5,6 +5,7 @@ import pytest
 
 from finken.frames import (
     body_up_from_quat,
+    euler_from_quat,
     euler_from_rotation,
     quat_from_euler,
     rotation_from_quat,
@@ -15,8 +16,9 @@ from finken.frames import (
 def test_round_trip_of_spec_angles():
     rng = np.random.default_rng(3)
     pitch, roll, yaw = rng.uniform(-80, 80, 200), rng.uniform(-170, 170, 200), rng.uniform(-179, 179, 200)
-    back = euler_from_rotation(rotation_from_quat(quat_from_euler(pitch, roll, yaw)))
-    np.testing.assert_allclose(back, (pitch, roll, yaw), atol=1e-9)
+    q = quat_from_euler(pitch, roll, yaw)
+    np.testing.assert_allclose(euler_from_rotation(rotation_from_quat(q)), (pitch, roll, yaw), atol=1e-9)
+    np.testing.assert_allclose(euler_from_quat(q), (pitch, roll, yaw), atol=1e-9)
 
 
 def test_positive_pitch_leans_thrust_toward_the_back():

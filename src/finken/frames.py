@@ -81,6 +81,18 @@ def euler_from_rotation(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return np.degrees(pitch), np.degrees(roll), np.degrees(yaw)
 
 
+def euler_from_quat(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Spec angles (pitch, roll, yaw) in degrees straight from (..., 4) unit quaternions.
+
+    The same entries of R as :func:`euler_from_rotation`, without building R.
+    """
+    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    pitch = np.arcsin(np.clip(-2 * (x * z - w * y), -1.0, 1.0))
+    roll = -np.arctan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+    yaw = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    return np.degrees(pitch), np.degrees(roll), np.degrees(yaw)
+
+
 def body_up_from_quat(q: np.ndarray) -> np.ndarray:
     """The body's +z axis in world coordinates (..., 3): the direction of thrust."""
     w, x, y, z = np.moveaxis(q, -1, 0)

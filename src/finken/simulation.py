@@ -16,7 +16,7 @@ import numpy as np
 
 from .airframe import Airframe, AttitudeController
 from .errors import FinkenError
-from .frames import SENSOR_NAMES, euler_from_rotation, quat_from_euler, rotation_from_quat
+from .frames import SENSOR_NAMES, euler_from_quat, quat_from_euler
 from .physics import PhysicsWorld
 from .scene import Scene
 from .sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_NONE, HIT_WALL, ProximitySensors
@@ -333,7 +333,7 @@ class Simulation:
             slots = self._slots
             qpos = self.world.qpos[slots]
             qvel = self.world.qvel[slots]
-            pitch, roll, yaw = euler_from_rotation(rotation_from_quat(qpos[:, 3:]))
+            pitch, roll, yaw = euler_from_quat(qpos[:, 3:])
             self._cache["state"] = State(
                 self._ids.copy(), qpos[:, :3], qvel[:, :3], qvel[:, 3:], qpos[:, 3:], pitch, roll, yaw
             )

@@ -89,6 +89,11 @@ def get_errors(
     ``orientation`` is (n, 3) pitch, roll, yaw in degrees; ``distances`` (n, 5) in the
     order front, back, left, right, bottom, NaN for nothing detected.
     """
+    with np.errstate(divide="ignore", invalid="ignore"):  # NaN readings flow through as "no reading"
+        return _get_errors(orientation, distances, memory, config, rng)
+
+
+def _get_errors(orientation, distances, memory, config, rng) -> SwarmErrors:
     side, bottom = distances[:, :4], distances[:, 4]
     valid = ~np.isnan(bottom)
     has = ~np.isnan(side)
@@ -97,28 +102,28 @@ def get_errors(
     # 1. floor
     angle = np.stack([-pitch, pitch, -roll, roll], axis=-1)
     cosine = np.cos(np.radians(CONE_HALF_ANGLE - angle))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        floor = has & (cosine > 0.0) & (np.abs(side - bottom[:, None] / cosine) < config.floor_detection.difference_range)
+    floor = has & (cosine > 0.0) & (np.abs(side - bottom[:, None] / cosine) < config.floor_detection.difference_range)
 
     # 2. walls
     a, b = side[:, _NEIGHBOUR_A], side[:, _NEIGHBOUR_B]
     all_three = has & ~np.isnan(a) & ~np.isnan(b)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        hypotenuse = np.sqrt(a * a + b * b)
-        altitude = np.where(hypotenuse > 0.0, a * b / hypotenuse, 0.0)
-        wall = all_three & (np.abs(side - altitude) < config.wall_detection.difference_range)
+    hypotenuse = np.sqrt(a * a + b * b)
+    altitude = np.where(hypotenuse > 0.0, a * b / hypotenuse, 0.0)
+    wall = all_three & (np.abs(side - altitude) < config.wall_detection.difference_range)
     counted = np.where(wall, memory.wall_counters + 1, memory.wall_counters)
     yaw_required = wall & (counted > config.wall_detection.yaw_change_required_interval)
     counters = np.where(~wall | yaw_required, 0, counted)
 
-    # 3. yaw
+    # 3. yaw (rare: computed only for the finkens that must turn)
     front_back = yaw_required[:, FRONT] | yaw_required[:, BACK]
     left_right = yaw_required[:, LEFT] | yaw_required[:, RIGHT]
-    with np.errstate(invalid="ignore"):
-        yaw = np.where(
-            front_back,
-            np.degrees(np.arctan2(side[:, LEFT], side[:, RIGHT])),
-            np.where(left_right, np.degrees(np.arctan2(side[:, FRONT], side[:, BACK])), np.nan),
+    yaw = np.full(len(side), np.nan)
+    turn = np.flatnonzero(front_back | left_right)
+    if len(turn):
+        fb = front_back[turn]
+        s = side[turn]
+        yaw[turn] = np.where(
+            fb, np.degrees(np.arctan2(s[:, LEFT], s[:, RIGHT])), np.degrees(np.arctan2(s[:, FRONT], s[:, BACK]))
         )
 
     # 4. objects
