@@ -165,11 +165,11 @@ def test_landscape_scene_gets_the_shared_options_and_its_own(monkeypatch):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["run", "--headless", "--duration", "-1"], "must be a positive number"),
-        (["run", "--headless", "--seed", "x"], "seed 'x' is not an integer"),
-        (["run", "--headless", "--finkens", "2.5"], "'2.5' is not an integer"),
-        (["run", "--headless", "--add-every", "0"], "--add-every: '0' must be a positive number"),
-        (["run", "swarm", "--duration", "inf"], "--duration: 'inf' must be a positive number"),
+        (["run", "--headless", "--duration", "-1"], "--duration: '-1' is out of range: must be above 0"),
+        (["run", "--headless", "--seed", "x"], "--seed: 'x' is not a whole number"),
+        (["run", "--headless", "--finkens", "2.5"], "--finkens: '2.5' is not a whole number"),
+        (["run", "--headless", "--add-every", "0"], "--add-every: '0' is out of range: must be above 0"),
+        (["run", "swarm", "--duration", "inf"], "--duration: 'inf' is out of range: must be above 0"),
         (["run", "--headless", "--duration", "0.01"], "shorter than one control step"),
         (["run", "--headless", "--scene", "/nonexistent/room.toml"], "does not exist"),
     ],

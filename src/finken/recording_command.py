@@ -6,30 +6,10 @@ the video is drawn by :mod:`finken.video` with MuJoCo's offscreen renderer.
 
 from __future__ import annotations
 
-import argparse
-import math
 import sys
 import time
 
-
-def _pixels(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of pixels") from None
-    if not 16 <= value <= 8192:
-        raise argparse.ArgumentTypeError(f"{text!r} must be from 16 to 8192 pixels")
-    return value
-
-
-def _fps(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value) or not 0 < value <= 240:
-        raise argparse.ArgumentTypeError(f"{text!r} must be above 0 and at most 240 frames per second")
-    return value
+from .cli_types import number, whole_number
 
 
 def register(subparsers) -> None:
@@ -41,9 +21,10 @@ def register(subparsers) -> None:
     )
     parser.add_argument("recording", metavar="RECORDING", help="the recording (.parquet)")
     parser.add_argument("-o", "--output", metavar="OUT.mp4", required=True, help="the video to write")
-    parser.add_argument("--width", type=_pixels, default=960, help="width in pixels, even (default 960)")
-    parser.add_argument("--height", type=_pixels, default=540, help="height in pixels, even (default 540)")
-    parser.add_argument("--fps", type=_fps, default=None,
+    pixels = whole_number(16, 8192)
+    parser.add_argument("--width", type=pixels, default=960, help="width in pixels, even (default 960)")
+    parser.add_argument("--height", type=pixels, default=540, help="height in pixels, even (default 540)")
+    parser.add_argument("--fps", type=number(0, 240, above=True), default=None,
                         help="frames per second (default: one frame per control step, i.e. real time)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing video")
     parser.add_argument("--quiet", action="store_true", help="no progress bar; print only the video's path")

@@ -32,6 +32,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from .cli_types import number, whole_number
 from .errors import FinkenError
 from .metrics import SwarmRecorder
 from .outputs import fresh_default_directory
@@ -55,32 +56,8 @@ TAIL = 10.0
 
 
 # ------------------------------------------------------------------- arguments
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
-    return value
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must not be negative")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed {text!r} is not an integer") from None
-
+POSITIVE = number(0, above=True)
+COUNT = whole_number(0)
 
 #: Options of ``run`` that only the swarm scene has (their defaults are None: "not given").
 SWARM_ONLY = ("finkens", "scene", "config", "add_every", "record")
@@ -110,9 +87,9 @@ def _add_shared_arguments(parser: argparse.ArgumentParser, defaults: bool, scene
     parser.add_argument("--host", default=default("127.0.0.1"),
                         help="address the live view listens on (default 127.0.0.1: this machine only)")
     parser.add_argument("--port", type=int, default=default(8080), help="port of the live view (default 8080)")
-    parser.add_argument("--duration", type=_positive_float, default=default(None), metavar="SECONDS",
+    parser.add_argument("--duration", type=POSITIVE, default=default(None), metavar="SECONDS",
                         help=f"simulated seconds ({duration_default})")
-    parser.add_argument("--seed", type=_seed, default=default(0), help="random seed (default 0)")
+    parser.add_argument("--seed", type=whole_number(), default=default(0), help="random seed (default 0)")
     parser.add_argument("--out", metavar="DIR", default=default(None), help=f"output directory ({out_default})")
     parser.add_argument("--force", action="store_true", default=default(False),
                         help="overwrite existing output files")
@@ -129,14 +106,14 @@ def _add_swarm_arguments(parser: argparse.ArgumentParser, defaults: bool) -> Non
 
     _add_shared_arguments(parser, defaults, "swarm")
     swarm = parser.add_argument_group("swarm scene")
-    swarm.add_argument("--finkens", type=_count, default=default(None), metavar="N",
+    swarm.add_argument("--finkens", type=COUNT, default=default(None), metavar="N",
                        help=f"finkens at the start, placed by the original rule at z = {START_HEIGHT} m "
                        f"(default {DEFAULT_FINKENS})")
     swarm.add_argument("--scene", metavar="FILE", default=default(None),
                        help="load the room (and any finkens of its own) from a TOML scene file")
     swarm.add_argument("--config", metavar="FILE", default=default(None),
                        help="swarm behaviour configuration (TOML; the spec's defaults for keys it omits)")
-    swarm.add_argument("--add-every", type=_positive_float, default=default(None), metavar="SECONDS",
+    swarm.add_argument("--add-every", type=POSITIVE, default=default(None), metavar="SECONDS",
                        help="add one finken by the original placement rule (z = 2.5 m) every SECONDS simulated")
     swarm.add_argument("--record", metavar="FILE", default=default(None),
                        help="also record every finken at every step to FILE (Parquet; replay it with "

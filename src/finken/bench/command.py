@@ -2,38 +2,18 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
+from ..cli_types import whole_number, whole_numbers
 from ..errors import FinkenError
-
-
-def _counts(text: str) -> tuple[int, ...]:
-    try:
-        counts = tuple(int(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--finkens {text!r}: expected comma-separated integers") from None
-    if not counts or min(counts) < 1:
-        raise argparse.ArgumentTypeError(f"--finkens {text!r}: counts must be at least 1")
-    return counts
-
-
-def _seeds(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--seeds {text!r}: expected a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"--seeds {text!r}: must be at least 1")
-    return value
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("bench", help="measure performance and print JSON")
     parser.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
-    parser.add_argument("--finkens", type=_counts, default=None, help="finken counts, e.g. 4,100,1000")
+    parser.add_argument("--finkens", type=whole_numbers(1), default=None, help="finken counts, e.g. 4,100,1000")
     parser.add_argument("--quick", action="store_true", help="shorter measurements (noisier)")
-    parser.add_argument("--seeds", type=_seeds, default=None,
+    parser.add_argument("--seeds", type=whole_number(1), default=None,
                         help="seeds per case for 'landscape' (default 50) and 'aggregation' (default 20)")
     parser.set_defaults(func=run_benchmark)
 

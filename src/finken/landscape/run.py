@@ -63,6 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli_types import number, whole_number
 from ..errors import FinkenError
 from ..outputs import fresh_default_directory
 from ..scene import Scene
@@ -389,47 +390,6 @@ def path_picture(texture: FloorTexture, episode: Episode, title: str = "", dpi: 
 # --------------------------------------------------------------------------- the command
 
 
-def _positive_metres(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of metres") from None
-    if not math.isfinite(value) or value <= 0 or value > MAX_FLOOR_SIDE:
-        raise argparse.ArgumentTypeError(f"{text!r} is out of range: a positive number of metres, "
-                                         f"at most {MAX_FLOOR_SIDE:g}")
-    return value
-
-
-def _margin(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of metres") from None
-    if not math.isfinite(value) or value < 0 or value > MAX_FLOOR_SIDE:
-        raise argparse.ArgumentTypeError(f"{text!r} is out of range: 0 or more metres")
-    return value
-
-
-def _pixels(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of pixels") from None
-    if not 1 <= value <= MAX_SIDE:
-        raise argparse.ArgumentTypeError(f"size {value} is out of range: 1 to {MAX_SIDE} pixels")
-    return value
-
-
-def _searchers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if not 1 <= value <= MAX_SEARCHERS:
-        raise argparse.ArgumentTypeError(f"{value} searchers is out of range: 1 to {MAX_SEARCHERS}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The landscape-only options of ``finken run landscape`` (the shared ones are the caller's)."""
     group = parser.add_argument_group("landscape")
@@ -441,13 +401,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--strategy", choices=sorted(STRATEGIES), default="spec",
                        help="spec: the report's move(); gradient: 3x3 camera; swarm: several searchers "
                             "(default spec)")
-    group.add_argument("--floor-size", type=_positive_metres, default=5.0, metavar="X",
+    group.add_argument("--floor-size", type=number(0, MAX_FLOOR_SIDE, above=True), default=5.0, metavar="X",
                        help="side of the square textured floor in metres (default 5)")
-    group.add_argument("--image-size", type=_pixels, default=DEFAULT_PRESET_SIZE, metavar="N",
+    group.add_argument("--image-size", type=whole_number(1, MAX_SIDE), default=DEFAULT_PRESET_SIZE, metavar="N",
                        help=f"pixels per side a preset is rendered at (1 to {MAX_SIDE}; default 1024)")
-    group.add_argument("--room-margin", type=_margin, default=ROOM_MARGIN, metavar="M",
+    group.add_argument("--room-margin", type=number(0, MAX_FLOOR_SIDE), default=ROOM_MARGIN, metavar="M",
                        help="plain floor between the picture and the walls, metres (default 3)")
-    group.add_argument("--searchers", type=_searchers, default=None, metavar="N",
+    group.add_argument("--searchers", type=whole_number(1, MAX_SEARCHERS), default=None, metavar="N",
                        help=f"finkens for --strategy swarm (default {DEFAULT_SEARCHERS})")
 
 

@@ -6,6 +6,7 @@ import argparse
 import math
 from pathlib import Path
 
+from ..cli_types import whole_number
 from ..errors import FinkenError
 from .loop import SPEEDS
 from .server import DEFAULT_HOST, DEFAULT_PORT
@@ -25,16 +26,6 @@ def _speed(text: str):
     return value
 
 
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port {text!r} is not an integer") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"port {value} must be within 0–65535")
-    return value
-
-
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "replay", help="show a recording in the live view, with a time slider",
@@ -43,7 +34,7 @@ def register(subparsers) -> None:
     parser.add_argument("recording", metavar="RECORDING", help="a recording (.parquet) written by finken run --record")
     parser.add_argument("--host", default=DEFAULT_HOST,
                         help=f"address to listen on (default {DEFAULT_HOST}: this machine only)")
-    parser.add_argument("--port", type=_port, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT})")
+    parser.add_argument("--port", type=whole_number(0, 65535), default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT})")
     parser.add_argument("--speed", type=_speed, default=1.0, help="playback speed: a factor of real time, or max")
     parser.add_argument("--quiet", action="store_true", help="no notes")
     parser.set_defaults(func=run_replay)

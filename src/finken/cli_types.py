@@ -1,0 +1,60 @@
+"""Value types for the command line's options: parse, check the range, or say why not.
+
+argparse names the option in front of the message ("argument --duration: '-1' is out
+of range: must be above 0"), so the messages name only the value and the rule.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+
+def _range_rule(low, high, above: bool) -> str:
+    if low is not None and high is not None:
+        return f"must be {'above' if above else 'from'} {low} {'and at most' if above else 'to'} {high}"
+    if low is not None:
+        return f"must be {'above' if above else 'at least'} {low}"
+    return f"must be at most {high}"
+
+
+def whole_number(low: int | None = None, high: int | None = None) -> Callable[[str], int]:
+    """An argparse type for integers within [low, high] (either bound may be open)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if (low is not None and value < low) or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"{text!r} is out of range: {_range_rule(low, high, False)}")
+        return value
+
+    return parse
+
+
+def number(low: float | None = None, high: float | None = None, *, above: bool = False) -> Callable[[str], float]:
+    """An argparse type for finite floats within [low, high]; ``above`` makes low exclusive."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        too_low = low is not None and (value <= low if above else value < low)
+        if not math.isfinite(value) or too_low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"{text!r} is out of range: {_range_rule(low, high, above)}")
+        return value
+
+    return parse
+
+
+def whole_numbers(low: int = 1) -> Callable[[str], tuple[int, ...]]:
+    """An argparse type for comma-separated integers, each at least ``low`` (e.g. 4,100,1000)."""
+    one = whole_number(low)
+
+    def parse(text: str) -> tuple[int, ...]:
+        return tuple(one(part) for part in text.split(","))
+
+    return parse
