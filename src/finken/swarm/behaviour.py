@@ -12,20 +12,27 @@ same order, so the numbers are bit-identical to running one
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..frames import SENSOR_NAMES
 from .config import SwarmConfig, prepare_config
-from .functions import CONE_HALF_ANGLE, desired_distance
+from .functions import CONE_HALF_ANGLE, DEGREE, RADIAN, desired_distance
 
 FRONT, BACK, LEFT, RIGHT = range(4)
 #: Each side sensor's two neighbours, as the spec's wall check uses them.
 _NEIGHBOUR_A = np.array([LEFT, LEFT, FRONT, FRONT])
 _NEIGHBOUR_B = np.array([RIGHT, RIGHT, BACK, BACK])
-#: A side reading d is an object at d·(axis): front −x, back +x, left −y, right +y.
-_OBJECT_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])
+#: A side reading d is an object at d·(axis): front (−d, 0, 0), back (d, 0, 0), left (0, −d, 0), right (0, d, 0).
+_OBJECT_X = np.array([-1.0, 1.0, 0.0, 0.0])
+_OBJECT_Y = np.array([0.0, 0.0, -1.0, 1.0])
+#: The random step per side for u < 0.5 and u ≥ 0.5, on axis x (0) or y (1).
+_RANDOM_AXIS = np.array([0, 0, 1, 1])
+_RANDOM_LOW = np.array([-1.0, 0.0, -1.0, 0.0])
+_RANDOM_HIGH = np.array([0.0, 1.0, 0.0, 1.0])
 
 
 @dataclass
@@ -87,101 +94,124 @@ def get_errors(
     """:func:`finken.swarm.functions.get_errors` for all finkens; updates ``memory`` in place.
 
     ``orientation`` is (n, 3) pitch, roll, yaw in degrees; ``distances`` (n, 5) in the
-    order front, back, left, right, bottom, NaN for nothing detected.
+    order front, back, left, right, bottom, NaN for nothing detected. Two compiled
+    passes over the finkens, with the random draws between them: the first finds
+    floors, walls, the kept objects and who is due a new random position; those
+    draw ``rng.random((k, 4))`` in row order (what k calls of ``rng.random(4)``
+    give); the second forms the errors.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):  # NaN readings flow through as "no reading"
-        return _get_errors(orientation, distances, memory, config, rng)
-
-
-def _get_errors(orientation, distances, memory, config, rng) -> SwarmErrors:
-    side, bottom = distances[:, :4], distances[:, 4]
-    valid = ~np.isnan(bottom)
-    has = ~np.isnan(side)
-    pitch, roll = orientation[:, 0], orientation[:, 1]
-
-    # 1. floor
-    angle = np.stack([-pitch, pitch, -roll, roll], axis=-1)
-    cosine = np.cos(np.radians(CONE_HALF_ANGLE - angle))
-    floor = has & (cosine > 0.0) & (np.abs(side - bottom[:, None] / cosine) < config.floor_detection.difference_range)
-
-    # 2. walls
-    a, b = side[:, _NEIGHBOUR_A], side[:, _NEIGHBOUR_B]
-    all_three = has & ~np.isnan(a) & ~np.isnan(b)
-    hypotenuse = np.sqrt(a * a + b * b)
-    altitude = np.where(hypotenuse > 0.0, a * b / hypotenuse, 0.0)
-    wall = all_three & (np.abs(side - altitude) < config.wall_detection.difference_range)
-    counted = np.where(wall, memory.wall_counters + 1, memory.wall_counters)
-    yaw_required = wall & (counted > config.wall_detection.yaw_change_required_interval)
-    counters = np.where(~wall | yaw_required, 0, counted)
-
-    # 3. yaw (rare: computed only for the finkens that must turn)
-    front_back = yaw_required[:, FRONT] | yaw_required[:, BACK]
-    left_right = yaw_required[:, LEFT] | yaw_required[:, RIGHT]
-    yaw = np.full(len(side), np.nan)
-    turn = np.flatnonzero(front_back | left_right)
-    if len(turn):
-        fb = front_back[turn]
-        s = side[turn]
-        yaw[turn] = np.where(
-            fb, np.degrees(np.arctan2(s[:, LEFT], s[:, RIGHT])), np.degrees(np.arctan2(s[:, FRONT], s[:, BACK]))
-        )
-
-    # 4. objects
-    wall_fb = wall[:, FRONT] | wall[:, BACK]
-    wall_lr = wall[:, LEFT] | wall[:, RIGHT]
-    wall_beside = np.stack([wall_lr, wall_lr, wall_fb, wall_fb], axis=-1)
-    kept = has & ~floor & ~wall_beside
-    kept_distances = np.where(kept, side, np.nan)
-
-    # 5. height and stability
-    z = config.height.value - bottom
-    turning = yaw_required.any(axis=1)
-    stable = valid & (np.abs(z) < config.height.stability_range) & ~turning
-
-    # 6. random position
-    random_position = np.where(stable[:, None], memory.random_position, 0.0)
-    due = np.flatnonzero(stable & (memory.step % config.random_position.update_interval == 0))
-    if len(due):
-        u = rng.random((len(due), 4))
-        free = ~kept[due]
-        low = u < 0.5
-        x = (
-            np.where(free[:, FRONT], np.where(low[:, FRONT], -1.0, 0.0), 0.0)
-            + np.where(free[:, BACK], np.where(low[:, BACK], 0.0, 1.0), 0.0)
-        )
-        y = (
-            np.where(free[:, LEFT], np.where(low[:, LEFT], -1.0, 0.0), 0.0)
-            + np.where(free[:, RIGHT], np.where(low[:, RIGHT], 0.0, 1.0), 0.0)
-        )
-        rp = config.random_position
-        factor = np.where(has[due].any(axis=1), rp.object_detected_factor, rp.no_object_detected_factor)
-        random_position[due] = np.stack([x * factor, y * factor], axis=-1)
-
-    # attraction–repulsion, summed front, back, left, right as the reference does
+    fd, wd, rp = config.floor_detection, config.wall_detection, config.random_position
+    orientation = np.ascontiguousarray(orientation, dtype=np.float64)
+    distances = np.ascontiguousarray(distances, dtype=np.float64)
+    kept, counters, yaw, stable, turning, due, any_reading = _detect(
+        orientation, distances, memory.wall_counters, memory.step, fd.difference_range, wd.difference_range,
+        wd.yaw_change_required_interval, config.height.value, config.height.stability_range, rp.update_interval,
+    )
+    draws = np.zeros((len(distances), 4))
+    rows = np.flatnonzero(due)
+    if len(rows):
+        draws[rows] = rng.random((len(rows), 4))
     ar = config.attraction_repulsion
-    d = np.where(kept, side, 0.0)
-    factor = ar.a - ar.b * np.exp(-(d * d) / ar.c)
-    term = np.where(kept, _OBJECT_SIGN * d * factor, 0.0)
-    sx = (0.0 + term[:, FRONT]) + term[:, BACK]
-    sy = (0.0 + term[:, LEFT]) + term[:, RIGHT]
-    pull = ar.w_target * ar.a
-    x_error = ar.w_cohesion * sx + random_position[:, 0] * pull
-    y_error = ar.w_cohesion * sy + random_position[:, 1] * pull
+    random_position = memory.random_position.copy()
+    x, y = _attract(distances, kept, stable, due, any_reading, draws, random_position, rp.object_detected_factor,
+                    rp.no_object_detected_factor, ar.a, ar.b, ar.c, ar.w_cohesion, ar.w_target)
 
-    # 7. write back the memory of the finkens that had a bottom reading
+    valid = ~np.isnan(distances[:, 4])
     memory.wall_counters[valid] = counters[valid]
     memory.random_position[valid] = random_position[valid]
-    memory.detected[valid, :4] = kept_distances[valid]
-    memory.detected[valid, 4] = bottom[valid]
+    memory.detected[valid, :4] = np.where(kept, distances[:, :4], np.nan)[valid]
+    memory.detected[valid, 4] = distances[valid, 4]
     memory.step[valid] += 1
-    nan = np.full(len(bottom), np.nan)
-    return SwarmErrors(
-        x=np.where(valid, x_error, nan),
-        y=np.where(valid, y_error, nan),
-        z=np.where(valid, z, nan),
-        yaw=np.where(valid, yaw, nan),
-        yaw_change_required=valid & turning,
-    )
+    z = config.height.value - distances[:, 4]
+    return SwarmErrors(x=x, y=y, z=z, yaw=yaw, yaw_change_required=turning)
+
+
+@numba.njit(cache=True)
+def _detect(orientation, distances, wall_counters, step, floor_range, wall_range, yaw_interval, height,
+            stability_range, update_interval):  # pragma: no cover - compiled
+    """Steps 1–5 of the spec's getErrors for every finken (see functions.get_errors)."""
+    n = distances.shape[0]
+    kept = np.zeros((n, 4), dtype=np.bool_)
+    counters = wall_counters.copy()
+    yaw = np.full(n, np.nan)
+    stable = np.zeros(n, dtype=np.bool_)
+    turning = np.zeros(n, dtype=np.bool_)
+    due = np.zeros(n, dtype=np.bool_)
+    any_reading = np.zeros(n, dtype=np.bool_)
+    floor = np.zeros(4, dtype=np.bool_)
+    wall = np.zeros(4, dtype=np.bool_)
+    required = np.zeros(4, dtype=np.bool_)
+    for k in range(n):
+        bottom = distances[k, 4]
+        if np.isnan(bottom):
+            continue
+        d = distances[k, :4]
+        pitch, roll = orientation[k, 0], orientation[k, 1]
+        angles = (-pitch, pitch, -roll, roll)
+        for s in range(4):
+            cosine = math.cos((CONE_HALF_ANGLE - angles[s]) * DEGREE)
+            floor[s] = (not np.isnan(d[s])) and cosine > 0.0 and abs(d[s] - bottom / cosine) < floor_range
+            any_reading[k] = any_reading[k] or not np.isnan(d[s])
+        for s in range(4):
+            a, b = d[_NEIGHBOUR_A[s]], d[_NEIGHBOUR_B[s]]
+            wall[s] = required[s] = False
+            if not (np.isnan(d[s]) or np.isnan(a) or np.isnan(b)):
+                hypotenuse = math.sqrt(a * a + b * b)
+                altitude = a * b / hypotenuse if hypotenuse > 0.0 else 0.0
+                if abs(d[s] - altitude) < wall_range:
+                    wall[s] = True
+                    counters[k, s] += 1
+                    required[s] = counters[k, s] > yaw_interval
+            if not wall[s] or required[s]:
+                counters[k, s] = 0
+        if required[FRONT] or required[BACK]:
+            yaw[k] = math.atan2(d[LEFT], d[RIGHT]) * RADIAN
+        elif required[LEFT] or required[RIGHT]:
+            yaw[k] = math.atan2(d[FRONT], d[BACK]) * RADIAN
+        wall_fb = wall[FRONT] or wall[BACK]
+        wall_lr = wall[LEFT] or wall[RIGHT]
+        for s in range(4):
+            beside = wall_lr if s < 2 else wall_fb
+            kept[k, s] = (not np.isnan(d[s])) and not (floor[s] or beside)
+        turning[k] = required[0] or required[1] or required[2] or required[3]
+        stable[k] = abs(height - bottom) < stability_range and not turning[k]
+        due[k] = stable[k] and step[k] % update_interval == 0
+    return kept, counters, yaw, stable, turning, due, any_reading
+
+
+@numba.njit(cache=True)
+def _attract(distances, kept, stable, due, any_reading, draws, random_position, object_factor, free_factor,
+             a, b, c, w_cohesion, w_target):  # pragma: no cover - compiled
+    """Step 6 of getErrors: the random position and the attraction–repulsion errors x, y."""
+    n = distances.shape[0]
+    x_error = np.full(n, np.nan)
+    y_error = np.full(n, np.nan)
+    for k in range(n):
+        if np.isnan(distances[k, 4]):
+            continue
+        if not stable[k]:
+            random_position[k, 0] = random_position[k, 1] = 0.0
+        elif due[k]:
+            position = np.zeros(2)
+            for s in range(4):
+                if not kept[k, s]:
+                    low = draws[k, s] < 0.5
+                    position[_RANDOM_AXIS[s]] += _RANDOM_LOW[s] if low else _RANDOM_HIGH[s]
+            factor = object_factor if any_reading[k] else free_factor
+            random_position[k, 0] = position[0] * factor
+            random_position[k, 1] = position[1] * factor
+        sx = sy = 0.0
+        for s in range(4):
+            if kept[k, s]:
+                x = _OBJECT_X[s] * distances[k, s]
+                y = _OBJECT_Y[s] * distances[k, s]
+                z = 0.0 * distances[k, s]
+                factor = a - b * math.exp(-(x * x + y * y + z * z) / c)
+                sx, sy = sx + x * factor, sy + y * factor
+        pull = w_target * a
+        x_error[k] = w_cohesion * sx + random_position[k, 0] * pull
+        y_error[k] = w_cohesion * sy + random_position[k, 1] * pull
+    return x_error, y_error
 
 
 def adjust_parameters(

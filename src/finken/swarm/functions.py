@@ -9,9 +9,10 @@ right +y; angles in degrees), so a positive x error (target behind) asks for a
 positive pitch and a positive y error (target to the right) for a positive roll.
 
 These are the reference: the vectorized swarm behaviour must give the same numbers
-as these functions applied finken by finken, bit for bit. That is why ``exp``,
-``cos`` and ``atan2`` are numpy's (libm's can differ in the last digit) and why the
-order of every sum is written down where it matters. "No reading" is ``None`` (a ``NaN`` given
+as these functions applied finken by finken, bit for bit. Both use the C library's
+``exp``, ``cos`` and ``atan2`` (Python's ``math`` here, the compiled kernels there),
+the same degree/radian constants, and the same order of every sum, written down
+where it matters. "No reading" is ``None`` (a ``NaN`` given
 to :class:`Readings` becomes ``None``).
 """
 
@@ -59,6 +60,9 @@ Vector3 = tuple[float, float, float]
 
 #: The cone's lower edge lies this far below the sensor axis (half of the 90° opening).
 CONE_HALF_ANGLE = 45.0
+#: Degrees to radians and back, as one multiplication each (shared with the kernels).
+DEGREE = math.pi / 180.0
+RADIAN = 180.0 / math.pi
 
 
 # --------------------------------------------------------------------------- small types
@@ -227,7 +231,7 @@ def is_distance_to_floor(
     """
     if distance is None:
         return False
-    cosine = float(np.cos(np.radians(CONE_HALF_ANGLE - angle)))
+    cosine = math.cos((CONE_HALF_ANGLE - angle) * DEGREE)
     if cosine <= 0.0:
         return False
     return abs(distance - bottom_distance / cosine) < config.difference_range
@@ -265,7 +269,7 @@ def are_distances_to_wall(
 
 def get_yaw_error(left: float, right: float) -> float:
     """The yaw change (degrees) that turns a wall seen at ``left`` and ``right`` square: atan2(left, right)."""
-    return float(np.degrees(np.arctan2(left, right)))
+    return math.atan2(left, right) * RADIAN
 
 
 # --------------------------------------------------------------------------- attraction
@@ -287,7 +291,7 @@ def get_attraction_repulsion_position(
     a, b, c = config.a, config.b, config.c
     sx = sy = sz = 0.0
     for x, y, z in other_positions:
-        factor = a - b * float(np.exp(-(x * x + y * y + z * z) / c))
+        factor = a - b * math.exp(-(x * x + y * y + z * z) / c)
         sx, sy, sz = sx + x * factor, sy + y * factor, sz + z * factor
     tx, ty, tz = (0.0, 0.0, 0.0) if target_position is None else target_position
     pull = config.w_target * a
