@@ -31,7 +31,6 @@ import threading
 import time
 from typing import Any
 
-import numpy as np
 
 from ..scene import Scene
 from ..viewer.loop import SimulationRunner
