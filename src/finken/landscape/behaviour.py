@@ -102,6 +102,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..airframe import PIDGains
 from ..swarm.config import AttractionRepulsionConfig
 from ..swarm.functions import CONE_HALF_ANGLE
 from .floor import FloorTexture
@@ -121,20 +122,13 @@ SWARM_ATTRACTION = AttractionRepulsionConfig()
 
 
 @dataclass(frozen=True)
-class Gains:
-    p: float
-    i: float
-    d: float
-
-
-@dataclass(frozen=True)
 class LandscapeConfig:
     """The report's landscape flight constants (DESIGN.md, landscape row)."""
 
     height: float = 1.5
-    pid_x: Gains = Gains(6.0, 0.0, 8.0)
-    pid_y: Gains = Gains(6.0, 0.0, 8.0)
-    pid_z: Gains = Gains(1.0, 0.0, 1.0)  # vertical velocity
+    pid_x: PIDGains = PIDGains(6.0, 0.0, 8.0)
+    pid_y: PIDGains = PIDGains(6.0, 0.0, 8.0)
+    pid_z: PIDGains = PIDGains(1.0, 0.0, 1.0)  # vertical velocity
     tilt_limit: float = 10.0  # degrees, pitch and roll
     throttle_default: float = 50.0
     throttle_min: float = 0.0
@@ -156,7 +150,7 @@ class PIDArray:
     previous error is exactly 0; NaN resets that row and gives 0.
     """
 
-    def __init__(self, gains: Gains, dt: float, n: int = 0) -> None:
+    def __init__(self, gains: PIDGains, dt: float, n: int = 0) -> None:
         self.p, self.i, self.d, self.dt = float(gains.p), float(gains.i), float(gains.d), float(dt)
         self.integral = np.zeros(n)
         self.previous_error = np.zeros(n)
