@@ -144,7 +144,47 @@ class _Command:
 StepHook = Callable[[Any, Any], None]
 
 
-class SimulationRunner:
+class BackgroundWorker:
+    """Start, stop and wait for one daemon thread that runs ``self._run``.
+
+    Subclasses set ``thread_name`` and create ``self._stop`` and ``self._wake``
+    (events their loop watches) and ``self._thread = None`` in their ``__init__``.
+    """
+
+    thread_name = "finken-worker"
+    _thread: threading.Thread | None
+    _stop: threading.Event
+    _wake: threading.Event
+
+    def start(self):
+        if self._thread is not None:
+            raise FinkenError(f"the {self.thread_name} thread is already started")
+        self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float | None = 5.0) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait for the thread to end (its duration reached, or stopped); True if it has."""
+        if self._thread is None:
+            return True
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def _run(self) -> None:
+        raise NotImplementedError
+
+
+class SimulationRunner(BackgroundWorker):
     """Steps a simulation in a thread, paced to real time × speed; see the module docs.
 
     ``factory()`` returns a fresh ``(simulation, controller)``; it is called once now
@@ -154,6 +194,8 @@ class SimulationRunner:
     ``duration`` (simulated seconds) stops the thread when reached. ``adapter`` is
     the scene's (:mod:`.scenes`; default the swarm scene).
     """
+
+    thread_name = "finken-simulation"
 
     def __init__(
         self,
@@ -197,30 +239,6 @@ class SimulationRunner:
         self._publish(running=False)
 
     # ------------------------------------------------------------------ life
-    def start(self) -> SimulationRunner:
-        if self._thread is not None:
-            raise FinkenError("the simulation runner is already started")
-        self._thread = threading.Thread(target=self._run, name="finken-simulation", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self, timeout: float | None = 5.0) -> None:
-        self._stop.set()
-        self._wake.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout)
-
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        """Wait for the thread to end (duration reached or stopped); True if it has."""
-        if self._thread is None:
-            return True
-        self._thread.join(timeout)
-        return not self._thread.is_alive()
-
     @property
     def error(self) -> BaseException | None:
         """The exception that ended the simulation thread, if one did."""

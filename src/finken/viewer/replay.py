@@ -29,14 +29,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import FinkenError
-from .loop import CRASH_MEMORY, CRASHED, SETTLING, STABLE, TURNING, Snapshot, _check_speed
+from .loop import CRASH_MEMORY, CRASHED, SETTLING, STABLE, TURNING, BackgroundWorker, Snapshot, _check_speed
 
 
-class ReplayPlayer:
+class ReplayPlayer(BackgroundWorker):
     """Plays ``recording`` (a :class:`finken.recording.Recording`); see the module docs."""
 
     allow_reset = True
     config = None  # nothing to tune in a recording
+    thread_name = "finken-replay"
 
     def __init__(self, recording, *, speed: float | None = 1.0, paused: bool = False) -> None:
         if len(recording) == 0:
@@ -75,27 +76,6 @@ class ReplayPlayer:
 
     def latest(self) -> Snapshot:
         return self._latest
-
-    def start(self) -> ReplayPlayer:
-        self._thread = threading.Thread(target=self._run, name="finken-replay", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self, timeout: float | None = 5.0) -> None:
-        self._stop.set()
-        self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
-
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        if self._thread is None:
-            return True
-        self._thread.join(timeout)
-        return not self._thread.is_alive()
 
     def add_finken(self) -> None:
         self._message = "a recording cannot add finkens"
