@@ -111,6 +111,19 @@ def wait_for(predicate, timeout=20.0, what="condition"):
     assert predicate(), f"timed out waiting for {what}"
 
 
+def check_p_pauses_and_resumes(page, runner, advance):
+    """P stops simulated time (in the page and the simulation); P again resumes it."""
+    page.keyboard.press("p")
+    wait_for(lambda: "paused" in status(page), what="paused")
+    stopped = status_number(page, "sim time")
+    assert runner.sim.time == pytest.approx(stopped, abs=1e-9)
+    time.sleep(1.0)
+    assert status_number(page, "sim time") == stopped and runner.sim.time == pytest.approx(stopped, abs=1e-9)
+    page.keyboard.press("p")
+    wait_for(lambda: status_number(page, "sim time") > stopped + advance, what="time running again")
+    assert runner.sim.time > stopped
+
+
 def test_live_view_in_chromium(live, page):
     runner, view = live
     page.goto(view.url)
@@ -130,16 +143,7 @@ def test_live_view_in_chromium(live, page):
     wait_for(lambda: status_number(page, "finkens") == 5, what="5 finkens in the page")
     assert runner.sim.finken_count == 5
 
-    # P stops simulated time; P again resumes it.
-    page.keyboard.press("p")
-    wait_for(lambda: "paused" in status(page), what="paused")
-    stopped = status_number(page, "sim time")
-    assert runner.sim.time == pytest.approx(stopped, abs=1e-9)
-    time.sleep(1.0)
-    assert status_number(page, "sim time") == stopped and runner.sim.time == pytest.approx(stopped, abs=1e-9)
-    page.keyboard.press("p")
-    wait_for(lambda: status_number(page, "sim time") > stopped + 0.3, what="time running again")
-    assert runner.sim.time > stopped
+    check_p_pauses_and_resumes(page, runner, advance=0.3)
 
     # The a slider changes the running behaviour's configuration (keyboard: one step up).
     a = page.locator(f'[id="{view._sliders["attraction_repulsion.a"]._impl.uuid}"]')
@@ -280,15 +284,7 @@ def test_landscape_view_in_chromium(page):
         time.sleep(0.5)
         assert status_number(page, "finkens") == 1 and runner.sim.finken_count == 1
 
-        # P stops simulated time; P again resumes it.
-        page.keyboard.press("p")
-        wait_for(lambda: "paused" in status(page), what="paused")
-        stopped = status_number(page, "sim time")
-        assert runner.sim.time == pytest.approx(stopped, abs=1e-9)
-        time.sleep(1.0)
-        assert status_number(page, "sim time") == stopped and runner.sim.time == pytest.approx(stopped, abs=1e-9)
-        page.keyboard.press("p")
-        wait_for(lambda: status_number(page, "sim time") > stopped + 1.0, what="time running again")
+        check_p_pauses_and_resumes(page, runner, advance=1.0)
 
         # Run on to draw a path, then pause for a still screenshot (the canvas catches up).
         wait_for(lambda: runner.sim.time > 45.0, timeout=60, what="45 s simulated")

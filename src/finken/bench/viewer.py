@@ -54,6 +54,21 @@ def _runner(n: int, speed: float | None) -> SimulationRunner:
     return SimulationRunner(factory, speed=speed)
 
 
+def _rtf_while_watched(runner, view, seconds: float, settle: float, browser: bool) -> dict:
+    """The real-time factor while a client (websocket or Chromium) watches, and what it received."""
+    holder: dict = {}
+    client = threading.Thread(target=lambda: holder.update(_client(view.url, seconds + settle + 0.5, browser)))
+    client.start()
+    time.sleep(settle)
+    result = {"rtf": round(_rtf(runner, seconds), 2)}
+    client.join()
+    if browser:
+        result.update(holder)
+    else:
+        result["client"] = holder
+    return result
+
+
 def _rtf(runner: SimulationRunner, seconds: float) -> float:
     t0, w0 = runner.sim.time, time.perf_counter()
     time.sleep(seconds)
@@ -115,21 +130,9 @@ def _measure(n: int, seconds: float, browser: bool) -> dict[str, Any]:
     }
     runner.set_speed(1.0)
     runner.flush()
-    holder = {}
-    client = threading.Thread(target=lambda: holder.update(_client(view.url, seconds + 3.0, False)))
-    client.start()
-    time.sleep(2.5)
-    out["real_time"] = {"rtf": round(_rtf(runner, seconds), 2)}
-    client.join()
-    out["real_time"]["client"] = holder
+    out["real_time"] = _rtf_while_watched(runner, view, seconds, settle=2.5, browser=False)
     if browser:
-        holder = {}
-        client = threading.Thread(target=lambda: holder.update(_client(view.url, seconds + 8.0, True)))
-        client.start()
-        time.sleep(8.0)
-        out["browser"] = {"rtf": round(_rtf(runner, seconds), 2)}
-        client.join()
-        out["browser"].update(holder)
+        out["browser"] = _rtf_while_watched(runner, view, seconds, settle=8.0, browser=True)
     view.stop()
     runner.stop()
     return out
