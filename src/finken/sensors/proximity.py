@@ -136,14 +136,25 @@ class ProximitySensors:
         positions: np.ndarray,
         rotations: np.ndarray | None = None,
         quaternions: np.ndarray | None = None,
+        room_origins: np.ndarray | None = None,
     ) -> RawReadings:
         """Read every sensor of every finken.
 
         positions (n, 3) world; the orientations as either ``rotations`` (n, 3, 3)
         body → world (columns are the body axes in world coordinates) or
         ``quaternions`` (n, 4) body → world, MuJoCo's (w, x, y, z), unit length.
+        ``room_origins`` (n, 3), for many rooms side by side in one world (the batched
+        learning environments): each finken sees the floor and walls of the room whose
+        origin it is given — the walls are read at ``position − origin`` — and the
+        other finkens where they are.
         """
         p = np.ascontiguousarray(positions, dtype=float).reshape(-1, 3)
+        p_room = p
+        if room_origins is not None:
+            origins = np.asarray(room_origins, dtype=float)
+            if origins.shape != p.shape:
+                raise ValueError(f"room_origins must have the positions' shape {p.shape}, got {origins.shape}")
+            p_room = np.ascontiguousarray(p - origins)
         if quaternions is not None:
             if rotations is not None:
                 raise ValueError("give rotations or quaternions, not both")
@@ -159,6 +170,7 @@ class ProximitySensors:
             raise ValueError(f"{len(p)} positions but {len(orientation)} {what}")
         distance, kind, index = _sense_swarm(
             p,
+            p_room,
             orientation,
             _AXES_BODY,
             self.walls_lo,
@@ -468,6 +480,7 @@ def _sense_finkens(
 @kernel
 def _sense_swarm(
     p,
+    p_room,
     orientation,
     axes_body,
     walls_lo,
@@ -480,7 +493,11 @@ def _sense_swarm(
     bottom_range,
     all_pairs_below,
 ):  # pragma: no cover - compiled
-    """distance (n, 5) NaN = none, kind (n, 5) int8, index (n, 5) int64 for every finken."""
+    """distance (n, 5) NaN = none, kind (n, 5) int8, index (n, 5) int64 for every finken.
+
+    ``p_room`` is where each finken is in its room (the floor and walls), ``p`` where it
+    is among the others (the same array for one room).
+    """
     n = p.shape[0]
     axes = np.empty((n, _SIDES + 1, 3))
     _sensor_axes(orientation, axes_body, axes)
@@ -488,7 +505,18 @@ def _sense_swarm(
     kind = np.empty((n, _SIDES + 1), np.int8)
     index = np.empty((n, _SIDES + 1), np.int64)
     _sense_floor_and_walls(
-        p, axes, walls_lo, walls_hi, floor_height, cos_half, sin_half, side_range, bottom_range, distance, kind, index
+        p_room,
+        axes,
+        walls_lo,
+        walls_hi,
+        floor_height,
+        cos_half,
+        sin_half,
+        side_range,
+        bottom_range,
+        distance,
+        kind,
+        index,
     )
     # Small swarms: one column holding everyone, i.e. all pairs.
     size = max(side_range + radius, 1e-3) if n >= all_pairs_below else math.inf

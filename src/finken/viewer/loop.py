@@ -296,6 +296,27 @@ class SimulationRunner(BackgroundWorker):
             self._step()
             self._publish()
 
+    def show(self, episode: Episode) -> None:
+        """Publish an episode stepped by someone else (a learning environment), after its step.
+
+        The thread must not run. A new episode (the environment was reset) replaces the
+        old one. Commands queued meanwhile are applied first; while paused this waits.
+        """
+        if self.running:
+            raise FinkenError("show() is for a runner whose thread is not running")
+        if episode is not self.episode:
+            self.episode, self.scenario = episode, episode.scenario
+            self._reset_counters()
+        self._apply_commands()
+        while self.paused and not self._stop.is_set():
+            self._publish()
+            self._wake.wait(0.05)
+            self._wake.clear()
+            self._apply_commands()
+        if episode.events is not None:
+            self._track()
+        self._publish()
+
     def history(self, max_points: int = 600) -> tuple[np.ndarray, ...]:
         """Simulated time and the chart's metrics (the scenario's view series) of every step so far,
         thinned to ``max_points``."""

@@ -1,0 +1,133 @@
+"""What an agent does: four numbers in [−1, 1], read in one of two action modes.
+
+``commands`` — the finken's own command interface (what a behaviour sets):
+
+==  ==========  =========================================================
+ 0  pitch       ``a·max_tilt`` degrees (default ±10°, the spec's limits)
+ 1  roll        ``a·max_tilt`` degrees
+ 2  yaw         heading ``a·180`` degrees
+ 3  throttle    ``50 + 50·a`` percent (0 … 100; 0 hovers at 50 %)
+==  ==========  =========================================================
+
+``setpoints`` — set points flown by the spec's PID controllers (the swarm
+behaviour's ``pid.x``, ``pid.y``, ``pid.z`` with its pitch, roll and throttle limits,
+:func:`finken.swarm.behaviour.adjust_parameters`):
+
+==  ==========  =========================================================
+ 0  x           target ``a·max_offset`` m toward the finken's back (x error)
+ 1  y           target ``a·max_offset`` m toward its right (y error)
+ 2  yaw         turn: heading command = current heading + ``a·max_turn``°
+ 3  height      target height in ``height_range`` (z error = target − bottom
+                reading, as the spec's height loop)
+==  ==========  =========================================================
+
+Actions outside [−1, 1] are clipped; a NaN or infinite action is an error.
+Each agent's PID memory starts at zero when it joins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import FinkenError
+from ..swarm.behaviour import adjust_parameters
+from ..swarm.config import SwarmConfig, prepare_config
+
+__all__ = ["MODES", "ActionMap"]
+
+MODES = ("commands", "setpoints")
+
+
+@dataclass
+class _PIDMemory:
+    """What :func:`adjust_parameters` keeps per finken: the x, y, z integrals and previous errors."""
+
+    integral: np.ndarray
+    previous_error: np.ndarray
+
+
+class ActionMap:
+    """Turns (n, 4) actions of the agents (rows by finken id) into commands."""
+
+    def __init__(
+        self,
+        mode: str = "commands",
+        config: SwarmConfig | None = None,
+        *,
+        max_tilt: float = 10.0,
+        max_offset: float = 1.0,
+        max_turn: float = 45.0,
+        height_range: tuple[float, float] = (0.5, 3.0),
+        dt: float = 0.05,
+    ) -> None:
+        if mode not in MODES:
+            raise FinkenError(f"action mode {mode!r} is not one of {', '.join(MODES)}")
+        for name, value in (("max_tilt", max_tilt), ("max_offset", max_offset), ("max_turn", max_turn)):
+            if not (np.isfinite(value) and value > 0):
+                raise FinkenError(f"{name} = {value!r} must be a positive number")
+        low, high = (float(v) for v in height_range)
+        if not (np.isfinite(low) and np.isfinite(high) and 0 <= low < high):
+            raise FinkenError(f"height_range = {height_range!r} must be two heights 0 ≤ low < high (m)")
+        self.mode = mode
+        self.config = config if config is not None else prepare_config()
+        self.max_tilt, self.max_offset, self.max_turn = float(max_tilt), float(max_offset), float(max_turn)
+        self.height_range = (low, high)
+        self.dt = float(dt)
+        self._ids = np.zeros(0, dtype=np.int64)
+        self._memory = _PIDMemory(np.zeros((0, 3)), np.zeros((0, 3)))
+
+    def space(self):
+        """The Gymnasium Box of one agent's action."""
+        from gymnasium.spaces import Box
+
+        return Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+
+    def reset(self) -> None:
+        self._ids = np.zeros(0, dtype=np.int64)
+        self._memory = _PIDMemory(np.zeros((0, 3)), np.zeros((0, 3)))
+
+    def commands(
+        self, actions: np.ndarray, ids: np.ndarray, yaw_deg: np.ndarray, bottom: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """Pitch, roll, yaw (degrees) and throttle (%) for finkens ``ids`` (rows of ``actions``).
+
+        ``yaw_deg`` is their heading and ``bottom`` their bottom reading (NaN: none), both
+        as the controller sees them this step.
+        """
+        a = np.asarray(actions, dtype=np.float64).reshape(len(ids), 4)
+        if not np.all(np.isfinite(a)):
+            raise FinkenError("actions must be finite numbers (NaN or infinity given)")
+        a = np.clip(a, -1.0, 1.0)
+        if self.mode == "commands":
+            return {
+                "pitch": a[:, 0] * self.max_tilt,
+                "roll": a[:, 1] * self.max_tilt,
+                "yaw": a[:, 2] * 180.0,
+                "throttle": 50.0 + 50.0 * a[:, 3],
+            }
+        self._follow(np.asarray(ids, dtype=np.int64))
+        low, high = self.height_range
+        target = low + (a[:, 3] + 1.0) * 0.5 * (high - low)
+        errors = np.column_stack([a[:, 0] * self.max_offset, a[:, 1] * self.max_offset, target - bottom])
+        pitch_roll_throttle = adjust_parameters(errors, self._memory, self.config, self.dt)
+        return {
+            "pitch": pitch_roll_throttle[:, 0],
+            "roll": pitch_roll_throttle[:, 1],
+            "yaw": yaw_deg + a[:, 2] * self.max_turn,
+            "throttle": pitch_roll_throttle[:, 2],
+        }
+
+    def _follow(self, ids: np.ndarray) -> None:
+        """Keep the PID memory of finkens still there; fresh rows for the ones that joined."""
+        if np.array_equal(ids, self._ids):
+            return
+        integral, previous = np.zeros((len(ids), 3)), np.zeros((len(ids), 3))
+        if len(self._ids):
+            rows = np.minimum(np.searchsorted(self._ids, ids), len(self._ids) - 1)
+            known = self._ids[rows] == ids
+            integral[known] = self._memory.integral[rows[known]]
+            previous[known] = self._memory.previous_error[rows[known]]
+        self._ids = ids.copy()
+        self._memory = _PIDMemory(integral, previous)
