@@ -233,34 +233,9 @@ class Simulation:
         return finken_id
 
     def placement_position(self) -> tuple[float, float, float]:
-        """A position by the original rule, drawn from the simulation's generator.
-
-        Integer x, y in [−4, 4], at least 0.4 m from every finken, z = 2.5 m. Random
-        draws are tried first, as in the original; if they keep failing, one of the
-        free spots is chosen at random (same distribution, but it always ends).
-        """
+        """A position by the original rule (:func:`original_placement`), drawn from the simulation's generator."""
         positions = self.state.positions if self.finken_count else np.zeros((0, 3))
-        radius = self.airframe.collision_radius
-
-        def free(xy: np.ndarray) -> bool:
-            p = np.array([xy[0], xy[1], PLACEMENT_HEIGHT])
-            inside = np.all(np.abs(p[:2]) <= self.scene.inner_half_extent - radius)
-            far = len(positions) == 0 or np.min(np.linalg.norm(positions - p, axis=1)) >= PLACEMENT_CLEARANCE
-            return bool(inside and far)
-
-        for _ in range(100):
-            xy = self.rng.integers(-PLACEMENT_RANGE, PLACEMENT_RANGE + 1, size=2)
-            if free(xy):
-                return float(xy[0]), float(xy[1]), PLACEMENT_HEIGHT
-        grid = np.arange(-PLACEMENT_RANGE, PLACEMENT_RANGE + 1)
-        spots = [xy for xy in np.array(np.meshgrid(grid, grid)).reshape(2, -1).T if free(xy)]
-        if not spots:
-            raise FinkenError(
-                "no free spot for the original placement rule: every integer x, y in [-4, 4] is "
-                f"within {PLACEMENT_CLEARANCE} m of a finken or outside the room; give a position"
-            )
-        xy = spots[int(self.rng.integers(len(spots)))]
-        return float(xy[0]), float(xy[1]), PLACEMENT_HEIGHT
+        return original_placement(self.rng, positions, self.scene.inner_half_extent, self.airframe.collision_radius)
 
     def _row(self, finken_id: int) -> int:
         rows = np.flatnonzero(self._ids == finken_id)
@@ -354,3 +329,34 @@ class Simulation:
         id_of_slot = np.full(self.world.capacity + 1, -1, dtype=np.int64)
         id_of_slot[self._slots] = self._ids
         return id_of_slot[pairs]
+
+
+def original_placement(
+    rng: np.random.Generator, positions: np.ndarray, inner_half_extent: np.ndarray, radius: float
+) -> tuple[float, float, float]:
+    """A position by the original rule, drawn from ``rng``, among finkens at ``positions`` (m, 3).
+
+    Integer x, y in [−4, 4], at least 0.4 m from every finken, z = 2.5 m. Random
+    draws are tried first, as in the original; if they keep failing, one of the
+    free spots is chosen at random (same distribution, but it always ends).
+    """
+
+    def free(xy: np.ndarray) -> bool:
+        p = np.array([xy[0], xy[1], PLACEMENT_HEIGHT])
+        inside = np.all(np.abs(p[:2]) <= inner_half_extent - radius)
+        far = len(positions) == 0 or np.min(np.linalg.norm(positions - p, axis=1)) >= PLACEMENT_CLEARANCE
+        return bool(inside and far)
+
+    for _ in range(100):
+        xy = rng.integers(-PLACEMENT_RANGE, PLACEMENT_RANGE + 1, size=2)
+        if free(xy):
+            return float(xy[0]), float(xy[1]), PLACEMENT_HEIGHT
+    grid = np.arange(-PLACEMENT_RANGE, PLACEMENT_RANGE + 1)
+    spots = [xy for xy in np.array(np.meshgrid(grid, grid)).reshape(2, -1).T if free(xy)]
+    if not spots:
+        raise FinkenError(
+            "no free spot for the original placement rule: every integer x, y in [-4, 4] is "
+            f"within {PLACEMENT_CLEARANCE} m of a finken or outside the room; give a position"
+        )
+    xy = spots[int(rng.integers(len(spots)))]
+    return float(xy[0]), float(xy[1]), PLACEMENT_HEIGHT

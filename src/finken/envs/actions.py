@@ -119,6 +119,12 @@ class ActionMap:
             "throttle": pitch_roll_throttle[:, 2],
         }
 
+    def forget(self, ids: np.ndarray) -> None:
+        """Fresh PID memory for finkens ``ids`` (a finken that starts again in the same slot)."""
+        rows = np.flatnonzero(np.isin(self._ids, ids))
+        self._memory.integral[rows] = 0.0
+        self._memory.previous_error[rows] = 0.0
+
     def _follow(self, ids: np.ndarray) -> None:
         """Keep the PID memory of finkens still there; fresh rows for the ones that joined."""
         if np.array_equal(ids, self._ids):
