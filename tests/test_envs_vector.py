@@ -78,10 +78,10 @@ def test_a_crashed_finken_starts_again_in_its_slot():
     batch.reset(0)
     actions = np.zeros((8, 4))
     actions[5, 3] = -1.0  # throttle 0: finken 1 of world 1 falls
-    for step in range(1, 60):
+    step, terminated = 0, np.zeros(8, dtype=bool)
+    while not terminated.any() and step < 60:
         rows, rewards, terminated, truncated, final = batch.step(actions)
-        if terminated.any():
-            break
+        step += 1
     assert np.flatnonzero(terminated).tolist() == [5] and not truncated.any()
     assert rewards[5] < -15 and final[5, 17] < 0.3  # its last life ended on the floor
     assert rows[5, 17] == pytest.approx(2.5, abs=1e-6)  # the new one starts at 2.5 m (the SPACE rule)
@@ -119,7 +119,7 @@ def test_vector_env_api_and_autoreset_statistics():
     assert rows.dtype == np.float32 and env.single_observation_space.contains(rows[0])
     episodes = 0
     for _ in range(45):
-        rows, rewards, terminated, truncated, infos = stats.step(np.zeros((8, 4)))
+        rows, _, terminated, truncated, infos = stats.step(np.zeros((8, 4)))
         if "episode" in infos:
             episodes += int(infos["_episode"].sum())
             assert np.all(infos["episode"]["l"][infos["_episode"]] == 20)
