@@ -2,6 +2,7 @@
 Gymnasium environments, worlds that never see each other, lives that end and start again,
 and the same episodes on one or two processes."""
 
+import gymnasium
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
@@ -10,6 +11,7 @@ from gymnasium.wrappers.vector import RecordEpisodeStatistics
 from finken import FinkenError
 from finken.envs import FinkenEnv, FinkenParallelEnv
 from finken.envs.batch import BatchedWorlds
+from finken.envs.crash import crashed
 from finken.envs.hover import HoverScenario
 from finken.envs.vector import FinkenVectorEnv
 from finken.envs.worlds import room_origins
@@ -160,3 +162,33 @@ def test_bad_input_is_refused():
         batch.step(np.zeros((4, 4)))
     with pytest.raises(FinkenError, match="floor picture"):
         BatchedWorlds("swarm", 1, rewards={"lightness": 1.0})
+
+
+def test_a_batched_landscape_world_is_the_gymnasium_env_bit_for_bit():
+    batch = BatchedWorlds("landscape", 2, action_mode="setpoints")
+    rows = batch.reset(21)
+    env = gymnasium.make("finken/LandscapeSearch-v0").unwrapped
+    obs, _ = env.reset(seed=21)
+    assert np.array_equal(rows[0], obs)
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        action = rng.uniform(-1, 1, 4)
+        rows, rewards, terminated, truncated, final = batch.step(np.tile(action, (2, 1)))
+        obs, reward, ended, cut, _ = env.step(action)
+        assert (terminated[0], truncated[0]) == (ended, cut)
+        assert np.array_equal(final[0], obs) and rewards[0] == reward
+        if ended or cut:
+            break
+
+
+def test_the_crash_rule():
+    inner = np.array([7.4, 7.3])
+    level = np.zeros(4)
+    positions = np.array([[0.0, 0.0, 2.0], [7.5, 0.0, 2.0], [0.0, 0.0, 4.5], [0.0, 0.0, 2.0]])
+    spin = np.zeros((4, 3))
+    assert crashed(np.zeros(4, bool), positions, inner, 4.0, level, level, spin).tolist() == [False, True, True, False]
+    tilt = np.array([0.0, 0.0, 0.0, 61.0])
+    assert crashed(np.zeros(4, bool), positions, inner, 4.0, tilt, level, spin)[3]
+    spin[0] = (0.0, 0.0, 31.0)
+    assert crashed(np.array([False, False, False, False]), positions, inner, 4.0, level, level, spin)[0]
+    assert crashed(np.array([True, False, False, False]), positions, inner, 4.0, level, level, 0 * spin)[0]

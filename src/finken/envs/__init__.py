@@ -38,6 +38,7 @@ def register_envs() -> None:
                 "scenario": "landscape",
                 "parameters": {"strategy": "spec", "stop_at_success": True},
                 "max_steps": 2400,
+                "action_mode": "setpoints",
             },
         )
 

@@ -17,6 +17,8 @@ behaviour's ``pid.x``, ``pid.y``, ``pid.z`` with its pitch, roll and throttle li
  0  x           target ``a·max_offset`` m toward the finken's back (x error)
  1  y           target ``a·max_offset`` m toward its right (y error)
  2  yaw         turn: heading command = current heading + ``a·max_turn``°
+                (default 10°: bigger jumps kick the on-board yaw loop so hard that
+                two rotors stop and the finken tumbles)
  3  height      target height in ``height_range`` (z error = target − bottom
                 reading, as the spec's height loop)
 ==  ==========  =========================================================
@@ -58,7 +60,7 @@ class ActionMap:
         *,
         max_tilt: float = 10.0,
         max_offset: float = 1.0,
-        max_turn: float = 45.0,
+        max_turn: float = 10.0,
         height_range: tuple[float, float] = (0.5, 3.0),
         dt: float = 0.05,
     ) -> None:

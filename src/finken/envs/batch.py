@@ -8,7 +8,7 @@ the observations (:mod:`.observation`) and rewards (:mod:`.rewards`) — with th
 observation rows, actions and per-agent reward terms as :class:`~.parallel.FinkenParallelEnv`.
 
 Every finken slot is an independent episode (an *agent life*): it ends when the finken
-crashes (touches anything, leaves its room or rises above ``ceiling``), when it
+crashes (:mod:`.crash`: touches anything, leaves its room, loses control), when it
 reaches the goal (the landscape task), or after ``max_steps`` steps of its life, and
 the slot starts again at once with a fresh finken placed by the task's rule (the
 Gymnasium ``SAME_STEP`` autoreset: the step returns the new life's observation and
@@ -50,8 +50,10 @@ from ..swarm.config import SwarmConfig
 from ..swarm.functions import desired_distance
 from . import observation
 from .actions import ActionMap
+from .crash import DEFAULT_CEILING
+from .crash import crashed as crashed_rule
 from .hover import HOVER_HEIGHT, hover_start
-from .parallel import DEFAULT_CEILING, LANDSCAPE_HEIGHT
+from .parallel import LANDSCAPE_HEIGHT
 from .rewards import DEFAULTS, NEIGHBOUR_CAP, RewardWeights, nearest_in_group
 from .worlds import LAYOUTS
 
@@ -216,12 +218,8 @@ class BatchedWorlds:
         self.age += 1
         rows = self._observe()
         local = self._local
-        crashed = (
-            rooms.touching()
-            | np.any(np.abs(local[:, :2]) >= self._inner, axis=1)
-            | (local[:, 2] > self.ceiling)
-            | (local[:, 2] < 0.0)
-        )
+        pitch, roll = self._attitude
+        crashed = crashed_rule(rooms.touching(), local, self._inner, self.ceiling, pitch, roll, rooms.qvel[:, 3:])
         terminated = crashed.copy()
         if self.task == "landscape":
             terminated |= self._lightness >= SUCCESS
@@ -242,7 +240,7 @@ class BatchedWorlds:
         readings = self.sensors.sense(rooms.sensing_positions(), quaternions=quats, room_origins=rooms.origins)
         pitch, roll, yaw = euler_from_quat(quats)
         self._local = local = rooms.local_positions()
-        self._distances, self._yaw = readings.distance, yaw
+        self._distances, self._yaw, self._attitude = readings.distance, yaw, (pitch, roll)
         lightness = None
         previous = self._previous_lightness
         if self.texture is not None:

@@ -10,9 +10,8 @@ run`` — and returns, per agent, the observation (:mod:`.observation`), the rew
 Agents are ``"finken_<id>"`` with the simulation's finken ids. A finken added while
 running (the swarm's ``add_every``, SPACE in the live view) joins in the step it is
 added: it is in that step's returned dicts (reward 0) and in :attr:`agents`. A finken
-that *crashes* — touches anything (a wall, the floor, another finken: the one contact
-rule) or leaves the room (beyond its walls, above ``ceiling``) — is terminated in that
-step, leaves :attr:`agents` and is taken out of the simulation. When the scenario
+that *crashes* (:mod:`.crash`: touches anything, leaves the room, loses control) is
+terminated in that step, leaves :attr:`agents` and is taken out of the simulation. When the scenario
 says it is done (e.g. the landscape search with ``stop_at_success``) every agent is
 terminated; at ``max_steps`` every agent is truncated.
 
@@ -40,12 +39,12 @@ from ..swarm.config import SwarmConfig
 from ..swarm.functions import desired_distance
 from . import observation
 from .actions import ActionMap
+from .crash import DEFAULT_CEILING
+from .crash import crashed as crashed_rule
 from .rewards import DEFAULTS, NEIGHBOUR_CAP, RewardWeights, nearest_in_group
 
 __all__ = ["FinkenParallelEnv", "agent_name"]
 
-#: Above this height (m) a finken has left the room.
-DEFAULT_CEILING = 4.0
 #: Landscape searchers fly at 1.5 m (finken.scenarios.landscape.FLIGHT_HEIGHT).
 LANDSCAPE_HEIGHT = 1.5
 
@@ -220,7 +219,12 @@ class FinkenParallelEnv(ParallelEnv):
         self._check_count(ids)
         state = sim.state
         joined = ~np.isin(ids, before)
-        crashed = self._crashed(ids, state.positions, episode.events.touching) & ~joined
+        touching = np.isin(ids, episode.events.touching)
+        inner = sim.scene.inner_half_extent
+        crashed = crashed_rule(
+            touching, state.positions, inner, self.ceiling, state.pitch, state.roll, state.angular_velocities
+        )
+        crashed &= ~joined
         rows = self._observe(ids)
         terms = self._terms(state, crashed, rows)
         reward = self.rewards.total(terms, len(ids), metrics)
@@ -253,12 +257,6 @@ class FinkenParallelEnv(ParallelEnv):
                 "agents: give a larger max_agents"
             )
 
-    def _crashed(self, ids: np.ndarray, positions: np.ndarray, touching: np.ndarray) -> np.ndarray:
-        """Touching anything, beyond the room's walls or above the ceiling."""
-        inner = self.episode.sim.scene.inner_half_extent
-        outside = np.any(np.abs(positions[:, :2]) >= inner, axis=1) | (positions[:, 2] > self.ceiling)
-        return np.isin(ids, touching) | outside | (positions[:, 2] < 0.0)
-
     def _observe(self, ids: np.ndarray, remember: bool = True) -> np.ndarray:
         """Rows for finkens ``ids`` (the simulation's, in order); ``remember`` keeps their lightness."""
         sim = self.episode.sim
@@ -269,6 +267,7 @@ class FinkenParallelEnv(ParallelEnv):
             previous = np.array([self._lightness.get(int(i), np.nan) for i in ids])
             if remember:
                 self._lightness = dict(zip(ids.tolist(), lightness.tolist(), strict=True))
+        self._now_lightness = lightness
         return observation.observe(
             readings.distances,
             state.pitch,
@@ -292,7 +291,7 @@ class FinkenParallelEnv(ParallelEnv):
             nn = nearest_in_group(state.positions, np.zeros(n, dtype=np.int64))
             terms["neighbour_error"] = np.minimum(np.abs(nn - self.desired_distance), NEIGHBOUR_CAP)
         if needs("lightness"):
-            terms["lightness"] = rows[:, 18].astype(np.float64)
+            terms["lightness"] = self._now_lightness
         return terms
 
     # ---------------------------------------------------------------- render
