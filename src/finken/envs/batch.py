@@ -151,11 +151,20 @@ class BatchedWorlds:
         self.rngs: list[np.random.Generator] = []
 
     # ----------------------------------------------------------------- starts
-    def reset(self, seed: int = 0) -> np.ndarray:
-        """Every world from the start; observations (n, columns) float32."""
+    def reset(self, seed: int = 0, seeds=None) -> np.ndarray:
+        """Every world from the start; observations (n, columns) float32.
+
+        ``seeds`` (one per world) seeds each world itself instead of ``seed + w`` — e.g.
+        the same held-out seeds for every candidate of an evolution strategy.
+        """
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise FinkenError(f"seed = {seed!r} must be a whole number")
-        self.rngs = [np.random.default_rng(int(seed) + self.first_world + w) for w in range(self.worlds)]
+        if seeds is None:
+            seeds = int(seed) + self.first_world + np.arange(self.worlds)
+        seeds = np.asarray(seeds)
+        if seeds.shape != (self.worlds,) or not np.issubdtype(seeds.dtype, np.integer):
+            raise FinkenError(f"seeds must be {self.worlds} whole numbers, one per world; got {seeds.tolist()!r}")
+        self.rngs = [np.random.default_rng(int(s)) for s in seeds]
         self.actions.reset()
         self._start(self.slots, first=True)
         return self._observe()

@@ -59,12 +59,19 @@ class FinkenVectorEnv(VectorEnv):
         self._seed = 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """``options={"seeds": [...]}`` seeds every world itself (one seed per world)."""
         super().reset(seed=seed)
         if seed is None:
             seed = int(self.np_random.integers(2**31))
+        seeds = (options or {}).get("seeds")
+        if seeds is not None:
+            seeds = np.asarray(seeds)
+            if seeds.shape != (self.worlds,):
+                raise FinkenError(f"options['seeds'] must give {self.worlds} seeds, one per world")
+        first = self.local.worlds
         if self.remote is not None:
-            self.remote.send("reset", int(seed))
-        rows = self.local.reset(int(seed))
+            self.remote.send("reset", (int(seed), None if seeds is None else seeds[first:].tolist()))
+        rows = self.local.reset(int(seed), None if seeds is None else seeds[:first])
         if self.remote is not None:
             self.remote.wait()
             rows = np.concatenate([rows, self.remote.obs])
@@ -171,7 +178,7 @@ def _serve(pipe, task: str, worlds: int, first: int, options: dict, names: dict)
             if command == "close":
                 break
             if command == "reset":
-                arrays["obs"][:] = batch.reset(value)
+                arrays["obs"][:] = batch.reset(value[0], value[1])
             else:
                 rows, reward, terminated, truncated, final = batch.step(arrays["actions"])
                 arrays["obs"][:], arrays["reward"][:] = rows, reward
