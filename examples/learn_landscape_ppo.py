@@ -7,7 +7,7 @@
 The environment is ``finken/LandscapeSearch-v0``: one finken on the spec's landscape
 (gauss-canyon), its observation the five sonars, attitude, velocity, height and the
 1-pixel floor camera with its change since the last step; its action set points for
-the spec's PID controllers; its reward −(1 − lightness) every step until the floor
+the spec's PID controllers (the height held at 1.5 m); its reward −(1 − lightness) every step until the floor
 under it reaches 0.95 (success, the episode ends) or 120 s pass. PPO collects from
 ``--envs`` copies of it at once: by default as the batched Gymnasium ``VectorEnv``
 (``FinkenVectorEnv("landscape", envs)``: the same environment, every copy stepped in one
@@ -52,10 +52,11 @@ DURATION = 120.0
 
 
 class Curve(BaseCallback):
-    """Keeps (training step, mean return of the last 20 episodes) after every rollout."""
+    """Keeps (training step, mean return and length of the last ``window`` episodes) after every rollout."""
 
-    def __init__(self) -> None:
+    def __init__(self, window: int = 20) -> None:
         super().__init__()
+        self.window = window
         self.points: list[tuple[int, float, float]] = []
 
     def _on_step(self) -> bool:
@@ -64,7 +65,7 @@ class Curve(BaseCallback):
     def _on_rollout_end(self) -> None:
         episodes = self.model.ep_info_buffer
         if episodes:
-            recent = list(episodes)[-20:]
+            recent = list(episodes)[-self.window :]
             returns = [e["r"] for e in recent]
             lengths = [e["l"] for e in recent]
             self.points.append((self.num_timesteps, float(np.mean(returns)), float(np.mean(lengths))))
@@ -147,8 +148,22 @@ def main() -> None:
     if args.single:
         env = make_vec_env(ENV_ID, n_envs=args.envs, seed=args.seed)
     else:
-        env = VectorToSB3(FinkenVectorEnv("landscape", args.envs, action_mode="setpoints"), seed=args.seed)
-    model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, gamma=0.995, seed=args.seed, verbose=0, device="cpu")
+        options = gym.spec(ENV_ID).kwargs  # the registered environment's action mode and height
+        vector = FinkenVectorEnv(
+            "landscape", args.envs, action_mode=options["action_mode"], height_range=options["height_range"]
+        )
+        env = VectorToSB3(vector, seed=args.seed)
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=256,
+        batch_size=1024,
+        gamma=0.995,
+        policy_kwargs={"log_std_init": -1.0},  # start from gentle set points: wild ones crash at once
+        seed=args.seed,
+        verbose=0,
+        device="cpu",
+    )
     curve = Curve()
     start = time.perf_counter()
     model.learn(total_timesteps=args.steps, callback=curve)

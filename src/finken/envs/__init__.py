@@ -39,6 +39,7 @@ def register_envs() -> None:
                 "parameters": {"strategy": "spec", "stop_at_success": True},
                 "max_steps": 2400,
                 "action_mode": "setpoints",
+                "height_range": (1.5, 1.5),
             },
         )
 

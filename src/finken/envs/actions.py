@@ -20,7 +20,8 @@ behaviour's ``pid.x``, ``pid.y``, ``pid.z`` with its pitch, roll and throttle li
                 (default 10°: bigger jumps kick the on-board yaw loop so hard that
                 two rotors stop and the finken tumbles)
  3  height      target height in ``height_range`` (z error = target − bottom
-                reading, as the spec's height loop)
+                reading, as the spec's height loop); a range of one height holds
+                it (the action is then ignored)
 ==  ==========  =========================================================
 
 Actions outside [−1, 1] are clipped; a NaN or infinite action is an error.
@@ -70,8 +71,8 @@ class ActionMap:
             if not (np.isfinite(value) and value > 0):
                 raise FinkenError(f"{name} = {value!r} must be a positive number")
         low, high = (float(v) for v in height_range)
-        if not (np.isfinite(low) and np.isfinite(high) and 0 <= low < high):
-            raise FinkenError(f"height_range = {height_range!r} must be two heights 0 ≤ low < high (m)")
+        if not (np.isfinite(low) and np.isfinite(high) and 0 <= low <= high):
+            raise FinkenError(f"height_range = {height_range!r} must be two heights 0 ≤ low ≤ high (m)")
         self.mode = mode
         self.config = config if config is not None else prepare_config()
         self.max_tilt, self.max_offset, self.max_turn = float(max_tilt), float(max_offset), float(max_turn)

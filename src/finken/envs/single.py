@@ -11,7 +11,8 @@ the scenario's seed k). Registered under the ``finken/`` namespace when
   landscape (gauss-canyon, 5 m × 5 m): 120 s, the episode ends when the floor
   under it reaches lightness 0.95 (as ``finken bench landscape`` counts success);
   it flies set points through the spec's PID controllers (``action_mode="setpoints"``:
-  where to go in its own frame, how far to turn, the height), as the spec's searches do.
+  where to go in its own frame and how far to turn; the height is held at the
+  searchers' 1.5 m, so the fourth action is ignored), as the spec's searches do.
 """
 
 from __future__ import annotations
