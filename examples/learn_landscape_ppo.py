@@ -7,8 +7,8 @@
 The environment is ``finken/LandscapeSearch-v0``: one finken on the spec's landscape
 (gauss-canyon), its observation the five sonars, attitude, velocity, height and the
 1-pixel floor camera with its change since the last step; its action set points for
-the spec's PID controllers (the height held at 1.5 m); its reward −(1 − lightness) every step until the floor
-under it reaches 0.95 (success, the episode ends) or 120 s pass. PPO collects from
+the spec's PID controllers (the height held at 1.5 m); its reward the lightness under
+it every step for 120 s (a crash: −100 and the end). PPO collects from
 ``--envs`` copies of it at once: by default as the batched Gymnasium ``VectorEnv``
 (``FinkenVectorEnv("landscape", envs)``: the same environment, every copy stepped in one
 call, several times faster), with ``--single`` as that many ``gym.make`` copies in

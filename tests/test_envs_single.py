@@ -93,16 +93,21 @@ def test_hover_truncates_after_its_duration_and_crashes_terminate():
     assert terminated and info["crashed"] and reward < -15 and steps < 40
 
 
-def test_landscape_search_ends_at_success():
-    env = FinkenEnv("landscape", parameters={"preset": "bowl", "image_size": 128, "stop_at_success": True})
+def test_landscape_search_rewards_the_lightness_under_the_finken():
+    env = gymnasium.make("finken/LandscapeSearch-v0", max_steps=60).unwrapped
+    assert env.multi.actions.height_range == (1.5, 1.5)  # the searcher holds its flight height
     env.reset(seed=1)
-    for _ in range(2400):
-        obs, reward, terminated, truncated, _ = env.step(np.array([0.0, 0.0, 0.0, 0.0]))
-        if terminated or truncated:
-            break
-    # hovering in place never reaches the light: the run is truncated, every step −(1 − lightness)
-    assert truncated and not terminated
-    assert reward == pytest.approx(obs[18] - 1.0, abs=1e-6)
+    steps, truncated = 0, False
+    while not truncated:
+        obs, reward, terminated, truncated, _ = env.step(np.array([-1.0, 0.0, 0.0, 0.7]))  # 1 m ahead
+        steps += 1
+        assert not terminated
+        assert reward == pytest.approx(obs[18], abs=1e-6)
+    assert steps == 60
+    assert obs[17] == pytest.approx(1.5, abs=0.05)  # the fourth action was ignored
+    search = env.episode.scenario.search(env.episode)  # the scenario's record, as finken bench landscape reads it
+    assert search.positions.shape == (61, 1, 3)
+    assert np.linalg.norm(search.positions[-1, 0, :2] - search.positions[0, 0, :2]) > 0.5
 
 
 def test_a_scenario_with_several_finkens_is_not_a_single_agent_env():

@@ -109,7 +109,7 @@ def test_landscape_batch_reads_the_floor_and_ends_at_success():
     np.testing.assert_allclose(rows[:, 18], batch.lightness, atol=1e-6)
     assert np.all(batch.lightness < 0.9)  # the start rule: not on the light already
     rows, rewards, *_ = batch.step(np.zeros((4, 4)))
-    np.testing.assert_allclose(rewards, batch.lightness - 1.0, atol=1e-12)
+    np.testing.assert_allclose(rewards, batch.lightness, atol=1e-12)
 
 
 def test_vector_env_api_and_autoreset_statistics():
@@ -165,7 +165,7 @@ def test_bad_input_is_refused():
 
 
 def test_a_batched_landscape_world_is_the_gymnasium_env_bit_for_bit():
-    batch = BatchedWorlds("landscape", 2, action_mode="setpoints")
+    batch = BatchedWorlds("landscape", 2, action_mode="setpoints", height_range=(1.5, 1.5))
     rows = batch.reset(21)
     env = gymnasium.make("finken/LandscapeSearch-v0").unwrapped
     obs, _ = env.reset(seed=21)

@@ -18,8 +18,9 @@ import gymnasium
 
 from .parallel import FinkenParallelEnv
 from .single import FinkenEnv
+from .vector import FinkenVectorEnv
 
-__all__ = ["ENV_IDS", "FinkenEnv", "FinkenParallelEnv", "register_envs"]
+__all__ = ["ENV_IDS", "FinkenEnv", "FinkenParallelEnv", "FinkenVectorEnv", "register_envs"]
 
 ENV_IDS = ("finken/Hover-v0", "finken/LandscapeSearch-v0")
 
@@ -36,7 +37,7 @@ def register_envs() -> None:
             entry_point=entry,
             kwargs={
                 "scenario": "landscape",
-                "parameters": {"strategy": "spec", "stop_at_success": True},
+                "parameters": {"strategy": "spec"},
                 "max_steps": 2400,
                 "action_mode": "setpoints",
                 "height_range": (1.5, 1.5),

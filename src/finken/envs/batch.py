@@ -9,7 +9,7 @@ observation rows, actions and per-agent reward terms as :class:`~.parallel.Finke
 
 Every finken slot is an independent episode (an *agent life*): it ends when the finken
 crashes (:mod:`.crash`: touches anything, leaves its room, loses control), when it
-reaches the goal (the landscape task), or after ``max_steps`` steps of its life, and
+reaches the goal (the landscape task with ``stop_at_success``), or after ``max_steps`` steps of its life, and
 the slot starts again at once with a fresh finken placed by the task's rule (the
 Gymnasium ``SAME_STEP`` autoreset: the step returns the new life's observation and
 the last one's in ``final_obs``). Finkens of a world that started together end
@@ -21,7 +21,8 @@ Tasks (:data:`TASKS`) — the starts are the scenarios' own rules:
   (a finken that starts again: at 2.5 m, as the original's SPACE key);
 * ``hover`` — one finken by :func:`~.hover.hover_start`, holding 1.5 m;
 * ``landscape`` — one searcher on the spec's landscape (gauss-canyon), started by
-  :func:`finken.scenarios.landscape.start_positions`; success at lightness 0.95.
+  :func:`finken.scenarios.landscape.start_positions`; with ``stop_at_success`` a
+  life ends when the floor under it reaches lightness 0.95.
 
 Seeds: ``reset(seed=s)`` gives world w its own generator, seeded ``s + w`` (its first
 start is the scenario's for seed ``s + w``); a world's later starts come from it, so
@@ -97,6 +98,7 @@ class BatchedWorlds:
         layout: str = "shared",
         first_world: int = 0,
         texture: FloorTexture | None = None,
+        stop_at_success: bool = False,
         **action_options: Any,
     ) -> None:
         if task not in TASKS:
@@ -130,6 +132,7 @@ class BatchedWorlds:
         if self.max_steps < 1:
             raise FinkenError(f"max_steps = {max_steps!r} must be at least 1")
         self.ceiling = float(ceiling)
+        self.stop_at_success = bool(stop_at_success)
         self.substeps = int(round(CONTROL_DT / PHYSICS_DT))
         self.rooms = LAYOUTS[layout](self.scene, self.airframe, PHYSICS_DT, self.worlds, self.finkens, first_world)
         self.layout = layout
@@ -230,7 +233,7 @@ class BatchedWorlds:
         pitch, roll = self._attitude
         crashed = crashed_rule(rooms.touching(), local, self._inner, self.ceiling, pitch, roll, rooms.qvel[:, 3:])
         terminated = crashed.copy()
-        if self.task == "landscape":
+        if self.stop_at_success and self.texture is not None:
             terminated |= self._lightness >= SUCCESS
         truncated = (self.age >= self.max_steps) & ~terminated
         reward = self.rewards.total(self._terms(crashed, rows), self.count)

@@ -38,10 +38,9 @@ DEFAULTS: dict[str, dict[str, float]] = {
     "swarm": {"alive": 1.0, "neighbour_error": -0.5, "height_error": -1.0, "crash": -20.0},
     # hover and hold: stay at the height and stand still
     "hover": {"alive": 1.0, "height_error": -1.0, "speed": -0.5, "crash": -20.0},
-    # the landscape search: −(1 − lightness) a step (the report's gradient value), so the
-    # sooner the light is found (the episode ends there) the better; a crash costs as much
-    # as a whole episode in the dark
-    "landscape": {"lightness": 1.0, "alive": -1.0, "crash": -1200.0},
+    # the landscape search: the lightness under it every step — the sooner it finds the
+    # light and the longer it stays there, the more; a crash ends the collecting
+    "landscape": {"lightness": 1.0, "crash": -100.0},
 }
 
 

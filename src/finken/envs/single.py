@@ -8,8 +8,9 @@ the scenario's seed k). Registered under the ``finken/`` namespace when
 * ``finken/Hover-v0`` — hover and hold (:mod:`.hover`): 10 s, get to 1.5 m and
   stand still;
 * ``finken/LandscapeSearch-v0`` — the landscape search for one finken on the spec's
-  landscape (gauss-canyon, 5 m × 5 m): 120 s, the episode ends when the floor
-  under it reaches lightness 0.95 (as ``finken bench landscape`` counts success);
+  landscape (gauss-canyon, 5 m × 5 m): 120 s, rewarded with the lightness under it
+  every step (success, as ``finken bench landscape`` counts it, is reaching 0.95:
+  ``env.episode.scenario.search(env.episode)`` has the record);
   it flies set points through the spec's PID controllers (``action_mode="setpoints"``:
   where to go in its own frame and how far to turn; the height is held at the
   searchers' 1.5 m, so the fourth action is ignored), as the spec's searches do.

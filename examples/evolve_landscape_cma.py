@@ -1,0 +1,173 @@
+"""Evolve a landscape search with CMA-ES (``cma``), every candidate flown in the batched worlds at once.
+
+    pip install -e '.[learn]'        # cma; no PyTorch needed for this one
+    python examples/evolve_landscape_cma.py --generations 40 --out runs/cma-landscape
+
+The controller is a small network (10 inputs, 8 tanh units, 3 outputs): it reads the
+floor camera (lightness and its change since the last step), the finken's velocity in
+its own frame and its four side sonars (walls stand 3 m beyond the picture), and sets
+the x, y set points and the turn of ``finken/LandscapeSearch-v0``'s action (the height
+is held). Every generation flies ``popsize × len(train seeds)`` episodes of the
+landscape task as that many worlds of :class:`finken.envs.batch.BatchedWorlds`, one
+batched step for all; the fitness is the mean episode return (the lightness under it
+every step for 120 s; a crash −100 and the end).
+
+Written to ``--out``: ``controller.npy`` (the best parameters), ``curve.csv``/``curve.png``
+(the mean and best return of every generation) and ``evaluation.json``: the evolved
+controller, uniformly random actions, the untrained network (all weights 0) and the
+spec's random walk on held-out seeds (from 10000 on) through ``finken/LandscapeSearch-v0``
+(the walk: ``finken.scenarios.landscape.simulate``), with the success rate and median
+time to success as ``finken bench landscape`` reports them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import cma
+import gymnasium as gym
+import numpy as np
+
+import finken.envs  # noqa: F401 - registers finken/LandscapeSearch-v0
+from finken.envs.batch import BatchedWorlds
+
+try:
+    from learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, run_policy, statistics_of
+except ImportError:  # run from elsewhere than examples/
+    from examples.learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, run_policy, statistics_of
+
+#: lightness, its change, velocity x, y, the four side sonars
+INPUTS = np.array([18, 19, 14, 15, 0, 1, 2, 3])
+HIDDEN = 8
+SIZES = [(len(INPUTS), HIDDEN), (HIDDEN,), (HIDDEN, 3), (3,)]
+PARAMETERS = sum(int(np.prod(s)) for s in SIZES)
+SCALE = np.array([4.0, 40.0, 1.0, 1.0, 1 / 3, 1 / 3, 1 / 3, 1 / 3])  # inputs to about ±1
+
+
+def act(thetas: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(n, 4) actions of candidates (n, PARAMETERS) for observation rows (n, 20)."""
+    parts, k = [], 0
+    for shape in SIZES:
+        size = int(np.prod(shape))
+        parts.append(thetas[:, k : k + size].reshape(len(thetas), *shape))
+        k += size
+    w1, b1, w2, b2 = parts
+    x = rows[:, INPUTS].astype(np.float64) * SCALE
+    hidden = np.tanh(np.einsum("ni,nih->nh", x, w1) + b1)
+    out = np.tanh(np.einsum("nh,nha->na", hidden, w2) + b2)
+    return np.column_stack([out, np.zeros(len(out))])
+
+
+def fitness(batch: BatchedWorlds, thetas: np.ndarray, seeds: np.ndarray, steps: int) -> np.ndarray:
+    per_world = np.repeat(thetas, len(seeds), axis=0)
+    rows = batch.reset(seeds=np.tile(seeds, len(thetas)))
+    total = np.zeros(batch.count)
+    alive = np.ones(batch.count, dtype=bool)
+    for _ in range(steps):
+        rows, reward, terminated, truncated, _ = batch.step(act(per_world, rows))
+        total += np.where(alive, reward, 0.0)
+        alive &= ~(terminated | truncated)
+        if not alive.any():
+            break
+    return total.reshape(len(thetas), len(seeds)).mean(axis=1)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--generations", type=int, default=40)
+    parser.add_argument("--popsize", type=int, default=16)
+    parser.add_argument("--train-seeds", type=int, default=6, help="episodes per candidate (seeds 1 … N)")
+    parser.add_argument("--eval-seeds", type=int, default=50)
+    parser.add_argument(
+        "--seed", type=int, default=1, help="CMA-ES's own seed (not 0: cma reads 0 as 'from the clock')"
+    )
+    parser.add_argument("--out", type=Path, default=Path("runs/cma-landscape"))
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    options = gym.spec(ENV_ID).kwargs
+    steps = options["max_steps"]
+    seeds = np.arange(1, args.train_seeds + 1)
+    batch = BatchedWorlds(
+        "landscape",
+        args.popsize * len(seeds),
+        action_mode=options["action_mode"],
+        height_range=options["height_range"],
+        max_steps=steps,
+    )
+    es = cma.CMAEvolutionStrategy(
+        np.zeros(PARAMETERS), 0.5, {"seed": args.seed, "popsize": args.popsize, "verbose": -9}
+    )
+    curve = []
+    start = time.perf_counter()
+    for generation in range(1, args.generations + 1):
+        candidates = np.array(es.ask())
+        values = fitness(batch, candidates, seeds, steps)
+        es.tell(list(candidates), list(-values))
+        curve.append((generation, generation * len(candidates) * len(seeds), float(values.mean()), float(values.max())))
+        print(f"generation {generation}: mean {values.mean():.1f}, best {values.max():.1f}", flush=True)
+    wall = time.perf_counter() - start
+    best = np.asarray(es.result.xbest)
+    np.save(args.out / "controller.npy", best)
+    with open(args.out / "curve.csv", "w") as file:
+        file.write("generation,episodes,mean_return,best_return\n")
+        file.writelines(f"{g},{e},{m:.3f},{b:.3f}\n" for g, e, m, b in curve)
+    plot(curve, args.out / "curve.png")
+    texture = gym.make(ENV_ID).unwrapped.multi.scenario.texture
+    rng = np.random.default_rng(0)
+    from finken.scenarios.landscape import simulate
+
+    held_out = [EVAL_SEED + k for k in range(args.eval_seeds)]
+    walk = []
+    for seed in held_out:
+        search = simulate(texture, "spec", seed, DURATION)
+        walk.append({"success": search.success, "time": search.time_to_success})
+    evaluation = {
+        "seeds": f"{held_out[0]}…{held_out[-1]}",
+        "duration_s": DURATION,
+        "evolved (CMA-ES)": statistics_of([run_policy(lambda obs: act(best[None], obs[None])[0], s) for s in held_out]),
+        "untrained network": statistics_of(
+            [run_policy(lambda obs: act(np.zeros((1, PARAMETERS)), obs[None])[0], s) for s in held_out]
+        ),
+        "random actions": statistics_of([run_policy(lambda obs: rng.uniform(-1, 1, 4), s) for s in held_out]),
+        "spec random walk": statistics_of(walk),
+    }
+    result = {
+        "env": ENV_ID,
+        "generations": args.generations,
+        "popsize": args.popsize,
+        "train_seeds": seeds.tolist(),
+        "episodes_flown": curve[-1][1],
+        "training_wall_s": round(wall, 1),
+        "load_average": [round(v, 2) for v in os.getloadavg()],
+        "evaluation": evaluation,
+    }
+    (args.out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+
+
+def plot(curve, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(7, 3.6), dpi=110)
+    generations = [c[0] for c in curve]
+    axis.plot(generations, [c[2] for c in curve], color="#1971c2", label="population mean")
+    axis.plot(generations, [c[3] for c in curve], color="#d9480f", label="best candidate")
+    axis.set_xlabel("generation")
+    axis.set_ylabel("mean episode return (training seeds)")
+    axis.set_title(f"CMA-ES on {ENV_ID} (batched worlds)")
+    axis.grid(alpha=0.3)
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(path)
+    plt.close(figure)
+
+
+if __name__ == "__main__":
+    main()
