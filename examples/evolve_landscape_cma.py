@@ -3,12 +3,12 @@
     pip install -e '.[learn]'        # cma; no PyTorch needed for this one
     python examples/evolve_landscape_cma.py --generations 40 --out runs/cma-landscape
 
-The controller is a small network (10 inputs, 8 tanh units, 3 outputs): it reads the
-floor camera (lightness and its change since the last step), the finken's velocity in
-its own frame and its four side sonars (walls stand 3 m beyond the picture), and sets
+The controller is a small network (5 inputs, 4 tanh units, 3 outputs; 39 weights): it
+reads the floor camera (lightness and its change since the last step), the finken's
+velocity in its own frame and its front sonar (walls stand 3 m beyond the picture), and sets
 the x, y set points and the turn of ``finken/LandscapeSearch-v0``'s action (the height
 is held). Every generation flies ``popsize × len(train seeds)`` episodes of the
-landscape task as that many worlds of :class:`finken.envs.batch.BatchedWorlds`, one
+landscape task (``--train-seconds`` long; the evaluation flies the whole 120 s) as that many worlds of :class:`finken.envs.batch.BatchedWorlds`, one
 batched step for all; the fitness is the mean episode return (the lightness under it
 every step for 120 s; a crash −100 and the end).
 
@@ -40,12 +40,12 @@ try:
 except ImportError:  # run from elsewhere than examples/
     from examples.learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, run_policy, statistics_of
 
-#: lightness, its change, velocity x, y, the four side sonars
-INPUTS = np.array([18, 19, 14, 15, 0, 1, 2, 3])
-HIDDEN = 8
+#: lightness, its change, velocity x, y, the front sonar (it flies toward its front)
+INPUTS = np.array([18, 19, 14, 15, 0])
+HIDDEN = 4
 SIZES = [(len(INPUTS), HIDDEN), (HIDDEN,), (HIDDEN, 3), (3,)]
 PARAMETERS = sum(int(np.prod(s)) for s in SIZES)
-SCALE = np.array([4.0, 40.0, 1.0, 1.0, 1 / 3, 1 / 3, 1 / 3, 1 / 3])  # inputs to about ±1
+SCALE = np.array([4.0, 40.0, 1.0, 1.0, 1 / 3])  # inputs to about ±1
 
 
 def act(thetas: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -82,6 +82,7 @@ def main() -> None:
     parser.add_argument("--popsize", type=int, default=16)
     parser.add_argument("--train-seeds", type=int, default=6, help="episodes per candidate (seeds 1 … N)")
     parser.add_argument("--eval-seeds", type=int, default=50)
+    parser.add_argument("--train-seconds", type=float, default=60.0, help="training episodes' length (default 60)")
     parser.add_argument(
         "--seed", type=int, default=1, help="CMA-ES's own seed (not 0: cma reads 0 as 'from the clock')"
     )
@@ -89,7 +90,7 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     options = gym.spec(ENV_ID).kwargs
-    steps = options["max_steps"]
+    steps = int(round(args.train_seconds / 0.05))
     seeds = np.arange(1, args.train_seeds + 1)
     batch = BatchedWorlds(
         "landscape",

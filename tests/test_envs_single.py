@@ -99,7 +99,7 @@ def test_landscape_search_rewards_the_lightness_under_the_finken():
     env.reset(seed=1)
     steps, truncated = 0, False
     while not truncated:
-        obs, reward, terminated, truncated, _ = env.step(np.array([-1.0, 0.0, 0.0, 0.7]))  # 1 m ahead
+        obs, reward, terminated, truncated, _ = env.step(np.array([-0.3, 0.0, 0.0, 0.7]))  # 1.5 m ahead
         steps += 1
         assert not terminated
         assert reward == pytest.approx(obs[18], abs=1e-6)

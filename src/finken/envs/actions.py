@@ -14,7 +14,9 @@ behaviour's ``pid.x``, ``pid.y``, ``pid.z`` with its pitch, roll and throttle li
 :func:`finken.swarm.behaviour.adjust_parameters`):
 
 ==  ==========  =========================================================
- 0  x           target ``a·max_offset`` m toward the finken's back (x error)
+ 0  x           target ``a·max_offset`` m toward the finken's back (x error;
+                default 5 m: the spec's x, y PIDs reach their ±10° limits at
+                5 m, about 3 m/s — the spec's own targets are metres away)
  1  y           target ``a·max_offset`` m toward its right (y error)
  2  yaw         turn: heading command = current heading + ``a·max_turn``°
                 (default 10°: bigger jumps kick the on-board yaw loop so hard that
@@ -60,7 +62,7 @@ class ActionMap:
         config: SwarmConfig | None = None,
         *,
         max_tilt: float = 10.0,
-        max_offset: float = 1.0,
+        max_offset: float = 5.0,
         max_turn: float = 10.0,
         height_range: tuple[float, float] = (0.5, 3.0),
         dt: float = 0.05,
