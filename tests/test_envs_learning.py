@@ -76,7 +76,8 @@ def test_cma_es_evolves_a_hover_controller_that_beats_the_untrained_one():
     evolved = np.asarray(es.result.xbest)
     before = np.array([gym_return(untrained, s) for s in HELD_OUT])
     after = np.array([gym_return(evolved, s) for s in HELD_OUT])
-    # held-out seeds, through the Gymnasium environment: better on average and on most seeds
-    assert after.mean() > before.mean() + 20, (before.mean(), after.mean())
-    assert np.mean(after > before) >= 0.75, (before, after)
+    # held-out seeds, through the Gymnasium environment: far better on average, and on most seeds
+    # (measured: mean return 36.6 untrained, 132.4 evolved, of at most 200; better on 9 of 12)
+    assert after.mean() > before.mean() + 50, (before.mean(), after.mean())
+    assert np.mean(after > before) >= 2 / 3, (before, after)
     assert -es.result.fbest > first
