@@ -8,9 +8,10 @@ reads the floor camera (lightness and its change since the last step), the finke
 velocity in its own frame and its front sonar (walls stand 3 m beyond the picture), and sets
 the x, y set points and the turn of ``finken/LandscapeSearch-v0``'s action (the height
 is held). Every generation flies ``popsize × len(train seeds)`` episodes of the
-landscape task (``--train-seconds`` long; the evaluation flies the whole 120 s) as that many worlds of :class:`finken.envs.batch.BatchedWorlds`, one
+landscape task (``--train-seconds`` long; the evaluation flies the whole 120 s) as that
+many worlds of :class:`finken.envs.batch.BatchedWorlds`, one
 batched step for all; the fitness is the mean episode return (the lightness under it
-every step for 120 s; a crash −100 and the end).
+every step; a crash −100 and the end).
 
 Written to ``--out``: ``controller.npy`` (the best parameters), ``curve.csv``/``curve.png``
 (the mean and best return of every generation) and ``evaluation.json``: the evolved

@@ -6,7 +6,8 @@
 
 The environment is :class:`finken.envs.FinkenParallelEnv` over the swarm scenario
 (the original room, four finkens placed by the original rule), each finken an agent
-that flies set points through the spec's PID controllers. Rewards, per agent and step
+that flies set points through the spec's PID controllers (the height between 2.3 and
+2.5 m). Rewards, per agent and step
 (finken.envs.rewards): 1 for flying, −0.5 × |nearest neighbour − 1.57 m|, −1 ×
 |height − 2.4 m|, −20 for a crash (which ends that agent). Every agent of ``--copies``
 environments is one entry of one SB3 ``VecEnv`` (``sb3_adapters.ParallelToSB3``), so
@@ -47,7 +48,9 @@ TRAIN_SECONDS = 30.0
 
 
 def make(seconds: float = TRAIN_SECONDS) -> FinkenParallelEnv:
-    return FinkenParallelEnv("swarm", action_mode="setpoints", max_steps=int(seconds / 0.05))
+    # the height set point within 2.3–2.5 m: exploring over the whole 0.5–3 m, the jumps of the
+    # set point kick the spec's height PID (its D term) to full or no throttle, and they crash
+    return FinkenParallelEnv("swarm", action_mode="setpoints", height_range=(2.3, 2.5), max_steps=int(seconds / 0.05))
 
 
 def evaluate_policy(act, seeds: int, seconds: float) -> dict:
