@@ -74,10 +74,11 @@ def episode(policy, seed: int) -> tuple[float, bool, float]:
 
 def summary(runs) -> dict:
     values = np.array([r[0] for r in runs])
+    flying = [r[2] for r in runs if not r[1]]
     return {
         "mean_return": round(float(values.mean()), 2),
         "crashed": int(sum(r[1] for r in runs)),
-        "median_final_height_error_m": round(float(np.median([r[2] for r in runs if not r[1]] or [np.nan])), 3),
+        "median_final_height_error_m": round(float(np.median(flying)), 3) if flying else None,
     }
 
 

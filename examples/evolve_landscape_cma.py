@@ -37,9 +37,9 @@ import finken.envs  # noqa: F401 - registers finken/LandscapeSearch-v0
 from finken.envs.batch import BatchedWorlds
 
 try:
-    from learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, run_policy, statistics_of
+    from learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
 except ImportError:  # run from elsewhere than examples/
-    from examples.learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, run_policy, statistics_of
+    from examples.learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
 
 #: lightness, its change, velocity x, y, the front sonar (it flies toward its front)
 INPUTS = np.array([18, 19, 14, 15, 0])
@@ -88,8 +88,15 @@ def main() -> None:
         "--seed", type=int, default=1, help="CMA-ES's own seed (not 0: cma reads 0 as 'from the clock')"
     )
     parser.add_argument("--out", type=Path, default=Path("runs/cma-landscape"))
+    parser.add_argument("--evaluate", type=Path, help="only evaluate saved parameters (controller.npy)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.evaluate:
+        evaluation = evaluate(np.load(args.evaluate), args.eval_seeds)
+        result = {"env": ENV_ID, "controller": str(args.evaluate), "evaluation": evaluation}
+        (args.out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
+        print(json.dumps(result, indent=2))
+        return
     options = gym.spec(ENV_ID).kwargs
     steps = int(round(args.train_seconds / 0.05))
     seeds = np.arange(1, args.train_seeds + 1)
@@ -118,25 +125,7 @@ def main() -> None:
         file.write("generation,episodes,mean_return,best_return\n")
         file.writelines(f"{g},{e},{m:.3f},{b:.3f}\n" for g, e, m, b in curve)
     plot(curve, args.out / "curve.png")
-    texture = gym.make(ENV_ID).unwrapped.multi.scenario.texture
-    rng = np.random.default_rng(0)
-    from finken.scenarios.landscape import simulate
-
-    held_out = [EVAL_SEED + k for k in range(args.eval_seeds)]
-    walk = []
-    for seed in held_out:
-        search = simulate(texture, "spec", seed, DURATION)
-        walk.append({"success": search.success, "time": search.time_to_success})
-    evaluation = {
-        "seeds": f"{held_out[0]}…{held_out[-1]}",
-        "duration_s": DURATION,
-        "evolved (CMA-ES)": statistics_of([run_policy(lambda obs: act(best[None], obs[None])[0], s) for s in held_out]),
-        "untrained network": statistics_of(
-            [run_policy(lambda obs: act(np.zeros((1, PARAMETERS)), obs[None])[0], s) for s in held_out]
-        ),
-        "random actions": statistics_of([run_policy(lambda obs: rng.uniform(-1, 1, 4), s) for s in held_out]),
-        "spec random walk": statistics_of(walk),
-    }
+    evaluation = evaluate(best, args.eval_seeds)
     result = {
         "env": ENV_ID,
         "generations": args.generations,
@@ -149,6 +138,24 @@ def main() -> None:
     }
     (args.out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))
+
+
+def evaluate(best: np.ndarray, seeds: int) -> dict:
+    """The evolved and the untrained controller, random actions and the spec's walk on held-out seeds."""
+    rng = np.random.default_rng(0)
+    held_out = [EVAL_SEED + k for k in range(seeds)]
+    return {
+        "seeds": f"{held_out[0]}…{held_out[-1]}",
+        "duration_s": DURATION,
+        "evolved (CMA-ES)": statistics_of(
+            batched_search(lambda rows: act(np.tile(best, (len(rows), 1)), rows), held_out)
+        ),
+        "untrained network": statistics_of(
+            batched_search(lambda rows: act(np.zeros((len(rows), PARAMETERS)), rows), held_out)
+        ),
+        "random actions": statistics_of(batched_search(lambda rows: rng.uniform(-1, 1, (len(rows), 4)), held_out)),
+        "spec random walk": statistics_of(spec_walk(held_out)),
+    }
 
 
 def plot(curve, path: Path) -> None:

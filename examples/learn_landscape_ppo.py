@@ -20,7 +20,9 @@ learned policy, uniformly random actions and the spec's random walk
 (``finken.scenarios.landscape.simulate(…, "spec", seed)``, what ``finken bench
 landscape`` runs) on held-out seeds (``--eval-seeds``, from 10000 on; training never
 sees them) — the success rate and the median time to success, as ``finken bench
-landscape`` reports them. Same seed, same start for all three.
+landscape`` reports them. Same seed, same start for all three. The policies are
+flown in the batched worlds, every seed at once (each world is ``gym.make(ENV_ID)``
+with that seed, bit for bit); ``--evaluate model.zip`` only evaluates.
 """
 
 from __future__ import annotations
@@ -71,48 +73,71 @@ class Curve(BaseCallback):
             self.points.append((self.num_timesteps, float(np.mean(returns)), float(np.mean(lengths))))
 
 
-def run_policy(act, seed: int) -> dict:
-    """One held-out episode with ``act(obs) -> action``: success and time to success."""
-    env = gym.make(ENV_ID)
-    obs, _ = env.reset(seed=seed)
-    done = False
-    while not done:
-        obs, _, terminated, truncated, _ = env.step(act(obs))
-        done = terminated or truncated
-    episode = env.unwrapped.episode
-    search = episode.scenario.search(episode)  # the scenario's own record, as finken bench landscape reads it
-    env.close()
-    return {"success": search.success, "time": search.time_to_success}
+def batched_search(act, seeds: list[int], options: dict | None = None) -> list[dict]:
+    """Held-out episodes of ``act(rows (n, 20)) -> actions (n, 4)``, all seeds at once: success and time.
+
+    Flown as :class:`~finken.envs.batch.BatchedWorlds` (each world is ``gym.make(ENV_ID)``
+    with that seed, bit for bit — tests/test_envs_vector.py); a world's first life only
+    (a crash ends it). Success and time as the scenario's record counts them
+    (``finken.landscape.search.Search``): the first reading ≥ 0.95 among the readings
+    the searcher acted on, at (step + 1) · 50 ms.
+    """
+    from finken.envs.batch import BatchedWorlds
+
+    options = options or gym.spec(ENV_ID).kwargs
+    steps = int(options["max_steps"])
+    batch = BatchedWorlds(
+        "landscape", len(seeds), action_mode=options["action_mode"], height_range=options["height_range"]
+    )
+    rows = batch.reset(seeds=np.asarray(seeds))
+    flying = np.ones(len(seeds), dtype=bool)
+    first = np.full(len(seeds), -1)
+    for k in range(steps):
+        found = flying & (first < 0) & (batch.lightness >= 0.95)
+        first[found] = k
+        rows, _, terminated, truncated, _ = batch.step(act(rows))
+        flying &= ~(terminated | truncated)
+    return [
+        {"success": bool(k >= 0), "time": round((k + 1) * 0.05, 3) if k >= 0 else None, "crashed": bool(not f)}
+        for k, f in zip(first, flying, strict=True)
+    ]
 
 
 def statistics_of(runs: list[dict]) -> dict:
     times = [r["time"] for r in runs if r["success"]]
-    return {
+    out = {
         "runs": len(runs),
         "successes": len(times),
         "success_rate": round(len(times) / len(runs), 4),
         "median_time_to_success_s": round(statistics.median(times), 3) if times else None,
     }
+    if any("crashed" in r for r in runs):
+        out["crashed_before_the_end"] = sum(bool(r.get("crashed")) for r in runs)
+    return out
+
+
+def spec_walk(seeds: list[int]) -> list[dict]:
+    """The spec's random walk (``finken bench landscape``'s ``spec`` strategy) on the same seeds."""
+    texture = gym.make(ENV_ID).unwrapped.multi.scenario.texture
+    runs = []
+    for seed in seeds:
+        search = simulate(texture, "spec", seed, DURATION)
+        runs.append({"success": search.success, "time": search.time_to_success})
+    return runs
 
 
 def evaluate(model, seeds: int) -> dict:
     """The learned policy, random actions and the spec's random walk on the same held-out seeds."""
-    texture = gym.make(ENV_ID).unwrapped.multi.scenario.texture
+    held_out = [EVAL_SEED + k for k in range(seeds)]
     rng = np.random.default_rng(0)
-    space = gym.make(ENV_ID).action_space
-    space.seed(0)
-    learned = [run_policy(lambda obs: model.predict(obs, deterministic=True)[0], EVAL_SEED + k) for k in range(seeds)]
-    random = [run_policy(lambda obs: rng.uniform(-1, 1, 4), EVAL_SEED + k) for k in range(seeds)]
-    walk = []
-    for k in range(seeds):
-        search = simulate(texture, "spec", EVAL_SEED + k, DURATION)
-        walk.append({"success": search.success, "time": search.time_to_success})
     return {
-        "seeds": f"{EVAL_SEED}…{EVAL_SEED + seeds - 1}",
+        "seeds": f"{held_out[0]}…{held_out[-1]}",
         "duration_s": DURATION,
-        "learned (PPO)": statistics_of(learned),
-        "random actions": statistics_of(random),
-        "spec random walk": statistics_of(walk),
+        "learned (PPO)": statistics_of(
+            batched_search(lambda rows: model.predict(rows, deterministic=True)[0], held_out)
+        ),
+        "random actions": statistics_of(batched_search(lambda rows: rng.uniform(-1, 1, (len(rows), 4)), held_out)),
+        "spec random walk": statistics_of(spec_walk(held_out)),
     }
 
 
@@ -142,9 +167,19 @@ def main() -> None:
     parser.add_argument("--eval-seeds", type=int, default=50, help="held-out seeds (default 50)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path("runs/ppo-landscape"))
+    parser.add_argument("--evaluate", type=Path, help="only evaluate this saved model (model.zip)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # a small MLP: a second thread only waits for a busy core
+    if args.evaluate:
+        result = {
+            "env": ENV_ID,
+            "model": str(args.evaluate),
+            "evaluation": evaluate(PPO.load(args.evaluate), args.eval_seeds),
+        }
+        (args.out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
+        print(json.dumps(result, indent=2))
+        return
     if args.single:
         env = make_vec_env(ENV_ID, n_envs=args.envs, seed=args.seed)
     else:
@@ -159,7 +194,12 @@ def main() -> None:
         n_steps=256,
         batch_size=1024,
         gamma=0.995,
-        policy_kwargs={"log_std_init": -1.0},  # start from gentle set points: wild ones crash at once
+        # Exploration that changes little from step to step (gSDE, resampled every rollout):
+        # set points that jump every step kick the spec's PIDs (their D terms) and the
+        # on-board attitude loop so hard that the finken tips over within seconds.
+        use_sde=True,
+        sde_sample_freq=-1,
+        policy_kwargs={"log_std_init": -2.0},
         seed=args.seed,
         verbose=0,
         device="cpu",

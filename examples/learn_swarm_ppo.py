@@ -103,7 +103,9 @@ def main() -> None:
         n_steps=128,
         batch_size=1024,
         gamma=0.99,
-        policy_kwargs={"log_std_init": -1.0},
+        use_sde=True,  # smooth exploration, as in learn_landscape_ppo.py
+        sde_sample_freq=-1,
+        policy_kwargs={"log_std_init": -2.0},
         seed=args.seed,
         verbose=0,
         device="cpu",
