@@ -49,6 +49,7 @@ from ..episode import Episode
 from ..errors import FinkenError
 from ..parameters import value_of
 from ..scenario import CRASHED, SETTLING, STABLE, STATE_NAMES, TURNING
+from ..simulation import rows_by_id
 
 log = logging.getLogger("finken.viewer")
 
@@ -98,6 +99,17 @@ class Snapshot:
     metrics: dict = field(default_factory=dict)  # the scenario's metrics of the last step
     info: dict = field(default_factory=dict)  # the scenario's per-run numbers (its status line)
     trails: tuple[np.ndarray, ...] | None = None  # (k, 3) path per finken, ids order; None: not kept
+    true_distances: np.ndarray | None = None  # (n, 5) the exact readings; None: the same as distances
+    true_kinds: np.ndarray | None = None
+
+    @property
+    def exact_distances(self) -> np.ndarray:
+        """The exact readings (ground truth beside the modelled ``distances``)."""
+        return self.distances if self.true_distances is None else self.true_distances
+
+    @property
+    def exact_kinds(self) -> np.ndarray:
+        return self.hit_kinds if self.true_kinds is None else self.true_kinds
 
     @property
     def finken_count(self) -> int:
@@ -516,6 +528,8 @@ class SimulationRunner(BackgroundWorker):
             metrics=dict(episode.latest),
             info=dict(self.scenario.info(episode)),
             trails=trails,
+            true_distances=None if readings.true_distances is readings.distances else readings.true_distances.copy(),
+            true_kinds=None if readings.true_kind is readings.kind else readings.true_kind.copy(),
         )
 
 
@@ -543,9 +557,7 @@ class CrashMemory:
 
     def crashed(self, ids: np.ndarray, time: float, positions: np.ndarray, radius: float) -> np.ndarray:
         """(n,) bool for the finkens ``ids`` (rows of ``positions``) now."""
-        ids = np.asarray(ids, dtype=np.int64)
-        rows = np.minimum(np.searchsorted(self._ids, ids), max(len(self._ids) - 1, 0))
-        known = self._ids[rows] == ids if len(self._ids) else np.zeros(len(ids), dtype=bool)
+        rows, known = rows_by_id(self._ids, ids)
         last = np.where(known, self._last[rows] if len(self._ids) else -np.inf, -np.inf)
         return (time - last <= CRASH_MEMORY) | (np.asarray(positions)[:, 2] < 2.0 * radius)
 
