@@ -106,6 +106,50 @@ def test_observation_layout_with_nothing_in_range():
         assert env.observation_space("finken_0").contains(row)
 
 
+def test_observations_are_the_modelled_mb1232_readings():
+    """With the scene's mb1232 models the rows hold the modelled readings (noisy, held,
+    late; nothing reads as the model's 7.65 m), not the exact cones."""
+    env = FinkenParallelEnv("swarm", parameters={"sensors.preset": "mb1232"}, max_steps=60)
+    high = env.observation_space("finken_0").high
+    np.testing.assert_allclose(high[:5], [7.65] * 5, rtol=1e-6)
+    env.reset(seed=3)
+    differ = bottom_seen = 0
+    for _ in range(12):
+        observations, *_ = env.step(hover_actions(env))
+        readings = env.episode.sim.sense()
+        rows = np.stack([observations[f"finken_{i}"] for i in readings.ids])
+        expected = np.where(np.isnan(readings.distances), 7.65, readings.distances)
+        np.testing.assert_allclose(rows[:, :5], expected, rtol=1e-6)
+        np.testing.assert_array_equal(rows[:, 5:10], ~np.isnan(readings.distances))
+        exact = readings.true_distances
+        both = ~np.isnan(exact) & ~np.isnan(readings.distances)
+        differ += int(np.sum(np.abs(rows[:, :5][both] - exact[both]) > 1e-4))
+        seen = rows[:, 9] == 1.0  # the first ping arrives 80 ms after it is sent: nothing before
+        assert np.all(np.abs(rows[seen, 4] - exact[seen, 4]) < 0.1)  # the bottom ray: 2.4 m ± noise and lag
+        bottom_seen += int(seen.sum())
+    assert bottom_seen > 20 and differ > 20  # noise (σ 5 mm) and 1 cm steps: hardly ever the exact distance
+
+
+def test_landscape_observes_the_colour_model_and_is_rewarded_with_the_exact_lightness():
+    parameters = {"strategy": "swarm", "image_size": 128, "sensors.colour.noise_sigma": 0.05}
+    env = FinkenParallelEnv("landscape", parameters=parameters, max_steps=60)
+    env.reset(seed=1)
+    sim = env.episode.sim
+    from finken.sensors.colour import ColourSensor
+
+    camera = ColourSensor(sim.scene.floor_texture)
+    gaps = []
+    for _ in range(5):
+        observations, rewards, *_ = env.step({a: np.zeros(4, dtype=np.float32) for a in env.agents})
+        ids = sim.ids
+        exact, modelled = camera.read_state(sim.state), camera.read(sim)
+        rows = np.stack([observations[f"finken_{i}"] for i in ids])
+        np.testing.assert_allclose(rows[:, 18], np.clip(modelled, 0, 1), atol=1e-6)
+        np.testing.assert_allclose([rewards[f"finken_{i}"] for i in ids], exact, atol=1e-6)  # lightness ×1
+        gaps.extend(np.abs(modelled - exact))
+    assert 0.02 < np.mean(gaps) < 0.08  # |N(0, 0.05)| averages 0.04
+
+
 def test_velocity_is_in_the_heading_frame():
     observations = obs_layout.observe(
         np.full((2, 5), np.nan),

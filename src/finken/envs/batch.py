@@ -3,7 +3,9 @@
 :class:`BatchedWorlds` steps ``worlds`` rooms of ``finkens`` finkens each with one call
 per stage for all of them — the actions (:mod:`.actions`), the attitude loop and mixer
 (:class:`finken.airframe.AttitudeController`), the MuJoCo substeps (:mod:`.worlds`),
-all five sensors of every finken (:class:`finken.sensors.proximity.ProximitySensors`),
+all five sensors of every finken (:class:`finken.sensors.proximity.ProximitySensors`;
+the spec's ideal sensors — the sensor models, e.g. ``mb1232``, run in
+:class:`~.parallel.FinkenParallelEnv` and the Gymnasium envs over a scenario),
 the observations (:mod:`.observation`) and rewards (:mod:`.rewards`) — with the same
 observation rows, actions and per-agent reward terms as :class:`~.parallel.FinkenParallelEnv`.
 

@@ -4,9 +4,12 @@ Row layout (:data:`NAMES`; the last two only in a scene with a floor picture):
 
 ====  =====================  ======================================================
  0–4  ``front_m`` …          the five sonar readings (front, back, left, right,
-      ``bottom_m``           bottom), metres; nothing within range reads as the
-                             sensor's range (:data:`NO_READING`: 3 m for the side
-                             cones, 5 m for the bottom ray)
+      ``bottom_m``           bottom), metres, as the scene's sensor models report
+                             them (exact for the ideal ones; noisy, held and late
+                             for ``mb1232``); nothing detected reads as the
+                             sensor's range (:func:`no_reading`: the spec's 3 m
+                             for the side cones and 5 m for the bottom ray;
+                             7.65 m for ``mb1232``)
  5–9  ``front_detected`` …   1.0 where that sensor detected something, else 0.0
 10    ``pitch_rad``          attitude in the spec's convention (radians)
 11    ``roll_rad``
@@ -17,7 +20,8 @@ Row layout (:data:`NAMES`; the last two only in a scene with a floor picture):
 16    ``velocity_z_mps``     spec's relative frame), z up — what an IMU with optical
                              flow gives
 17    ``height_m``           height of its centre above the floor (an altimeter)
-18    ``lightness``          the floor camera's reading, 0 black … 1 white
+18    ``lightness``          the floor camera's reading, 0 black … 1 white (its
+                             colour model's, e.g. noise and bits)
 19    ``lightness_change``   this reading minus the previous step's (0 when the
                              agent joins): what the spec's random walk compares
 ====  =====================  ======================================================
@@ -30,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MAX_HEIGHT", "MAX_SPEED", "NAMES", "NO_READING", "observe", "space"]
+__all__ = ["MAX_HEIGHT", "MAX_SPEED", "NAMES", "NO_READING", "no_reading", "observe", "space"]
 
 SENSOR_COLUMNS = ("front_m", "back_m", "left_m", "right_m", "bottom_m")
 FLAG_COLUMNS = ("front_detected", "back_detected", "left_detected", "right_detected", "bottom_detected")
@@ -47,7 +51,7 @@ BASE_NAMES = (
     "height_m",
 )
 NAMES = (*BASE_NAMES, "lightness", "lightness_change")
-#: What "nothing detected" reads as: each sensor's range (side cones 3 m, bottom ray 5 m).
+#: What "nothing detected" reads as with the spec's ideal sensors: side cones 3 m, bottom ray 5 m.
 NO_READING = np.array([3.0, 3.0, 3.0, 3.0, 5.0])
 MAX_SPEED = 50.0
 MAX_HEIGHT = 50.0
@@ -58,22 +62,30 @@ def names(lightness: bool) -> tuple[str, ...]:
     return NAMES if lightness else BASE_NAMES
 
 
-def bounds(lightness: bool) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) of a row, float32."""
+def no_reading(models=None) -> np.ndarray:
+    """(5,) what "nothing detected" reads as: each sensor's range under ``models`` (a scene's
+    :class:`~finken.sensors.models.SensorModels`; None: the ideal sensors)."""
+    if models is None:
+        return NO_READING.copy()
+    return np.array([models.side.max_range] * 4 + [models.bottom.max_range], dtype=np.float64)
+
+
+def bounds(lightness: bool, ranges: np.ndarray = NO_READING) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of a row, float32; ``ranges`` as :func:`no_reading` gives them."""
     low = np.concatenate(
         [np.zeros(5), np.zeros(5), [-np.pi, -np.pi, -1.0, -1.0], np.full(3, -MAX_SPEED), [0.0], [0.0, -1.0] * lightness]
     )
     high = np.concatenate(
-        [NO_READING, np.ones(5), [np.pi, np.pi, 1.0, 1.0], np.full(3, MAX_SPEED), [MAX_HEIGHT], [1.0, 1.0] * lightness]
+        [ranges, np.ones(5), [np.pi, np.pi, 1.0, 1.0], np.full(3, MAX_SPEED), [MAX_HEIGHT], [1.0, 1.0] * lightness]
     )
     return low.astype(np.float32), high.astype(np.float32)
 
 
-def space(lightness: bool):
+def space(lightness: bool, ranges: np.ndarray = NO_READING):
     """The Gymnasium Box of one agent's observation."""
     from gymnasium.spaces import Box
 
-    low, high = bounds(lightness)
+    low, high = bounds(lightness, ranges)
     return Box(low, high, dtype=np.float32)
 
 
@@ -86,19 +98,21 @@ def observe(
     heights: np.ndarray,
     lightness: np.ndarray | None = None,
     previous_lightness: np.ndarray | None = None,
+    ranges: np.ndarray = NO_READING,
 ) -> np.ndarray:
     """Rows (n, 18 or 20) float32 for n finkens, on whole arrays (a fresh array every call).
 
     ``distances`` (n, 5) with NaN for nothing detected, angles in degrees (the
     simulation's state), ``velocities`` (n, 3) in the world frame, ``heights`` (n,);
-    ``previous_lightness`` (n,) with NaN for agents that have none yet.
+    ``previous_lightness`` (n,) with NaN for agents that have none yet; ``ranges`` (5,)
+    the sensors' ranges (:func:`no_reading`).
     """
     distances = np.asarray(distances, dtype=np.float64).reshape(-1, 5)
     n = len(distances)
     columns = 18 + 2 * (lightness is not None)
     out = np.empty((n, columns), dtype=np.float64)
     detected = ~np.isnan(distances)
-    out[:, 0:5] = np.where(detected, np.minimum(distances, NO_READING), NO_READING)
+    out[:, 0:5] = np.where(detected, np.minimum(distances, ranges), ranges)
     out[:, 5:10] = detected
     out[:, 10] = np.radians(pitch_deg)
     out[:, 11] = np.radians(roll_deg)

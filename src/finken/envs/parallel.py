@@ -35,6 +35,7 @@ from ..errors import FinkenError
 from ..scenario import Scenario
 from ..scenarios import load
 from ..sensors.colour import ColourSensor
+from ..sensors.pipeline import colour_reading
 from ..swarm.config import SwarmConfig
 from ..swarm.functions import desired_distance
 from . import observation
@@ -151,7 +152,9 @@ class FinkenParallelEnv(ParallelEnv):
         if isinstance(max_agents, bool) or not isinstance(max_agents, (int, np.integer)) or max_agents < 1:
             raise FinkenError(f"max_agents = {max_agents!r} must be a whole number, at least 1")
         self.possible_agents = [agent_name(i) for i in range(int(max_agents))]
-        self._observation_spaces = {a: observation.space(self.textured) for a in self.possible_agents}
+        #: What "nothing detected" reads as: the ranges of the scene's sonar models.
+        self.no_reading = observation.no_reading(probe.scene.sensors)
+        self._observation_spaces = {a: observation.space(self.textured, self.no_reading) for a in self.possible_agents}
         self._action_spaces = {a: self.actions.space() for a in self.possible_agents}
         self.observation_names = observation.names(self.textured)
         self.render_mode = render_mode
@@ -258,16 +261,20 @@ class FinkenParallelEnv(ParallelEnv):
             )
 
     def _observe(self, ids: np.ndarray, remember: bool = True) -> np.ndarray:
-        """Rows for finkens ``ids`` (the simulation's, in order); ``remember`` keeps their lightness."""
+        """Rows for finkens ``ids`` (the simulation's, in order); ``remember`` keeps their lightness.
+
+        The rows hold what the scene's sensor models report (``sim.sense()``'s readings, the
+        colour model's lightness); the reward's lightness is the exact one (the scenario's metric).
+        """
         sim = self.episode.sim
         state, readings = sim.state, sim.sense()
         lightness = previous = None
         if self._sensor is not None:
-            lightness = self._sensor.read_state(state)
+            self._now_lightness = self._sensor.read_state(state)
+            lightness = colour_reading(sim.scene.sensors.colour, self._now_lightness, ids, sim.steps, sim.noise_key)
             previous = np.array([self._lightness.get(int(i), np.nan) for i in ids])
             if remember:
                 self._lightness = dict(zip(ids.tolist(), lightness.tolist(), strict=True))
-        self._now_lightness = lightness
         return observation.observe(
             readings.distances,
             state.pitch,
@@ -277,6 +284,7 @@ class FinkenParallelEnv(ParallelEnv):
             state.positions[:, 2],
             lightness,
             previous,
+            self.no_reading,
         )
 
     def _terms(self, state, crashed: np.ndarray, rows: np.ndarray) -> dict[str, np.ndarray]:

@@ -12,7 +12,9 @@ computed from the state after the step:
                        centre to centre; the desired distance is the swarm's
                        √(c·ln(b/a)) reading plus the collision radius, 1.57 m by
                        default), at most :data:`NEIGHBOUR_CAP`; a lone finken gets the cap
-``lightness``          the floor camera's reading under it, 0 … 1 (a floor picture)
+``lightness``          the exact lightness under its floor camera, 0 … 1 (a floor
+                       picture; the ground truth, as the scenario's metric, not the
+                       colour model's reading)
 =====================  ==============================================================
 
 Any other name is one of the scenario's metrics (``finken run``'s CSV columns, e.g.
