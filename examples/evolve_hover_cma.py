@@ -9,7 +9,8 @@ height and sets the four commands of ``finken/Hover-v0`` (get to 1.5 m from a ra
 start and stand still, 10 s; reward 1 − |height − 1.5 m| − 0.5·speed a step, a crash
 −20). Every generation flies ``popsize × train seeds`` episodes as one
 :class:`finken.envs.batch.BatchedWorlds`. Written to ``--out``: ``curve.csv``,
-``curve.png`` and ``evaluation.json`` — the evolved controller against the untrained
+``curve.png`` and ``evaluation.json`` (refused if ``--out`` holds a run, unless
+``--force``) — the evolved controller against the untrained
 one (all weights 0: level, hover throttle) and uniformly random commands on held-out
 seeds, through ``gym.make("finken/Hover-v0")``.
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -90,7 +92,11 @@ def main() -> None:
     parser.add_argument("--eval-seeds", type=int, default=50)
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--out", type=Path, default=Path("runs/cma-hover"))
+    parser.add_argument("--force", action="store_true", help="overwrite a run already in --out")
     args = parser.parse_args()
+    if (args.out / "curve.csv").exists() and not args.force:
+        print(f"error: {args.out / 'curve.csv'} exists: give another --out or --force to overwrite it", file=sys.stderr)
+        raise SystemExit(2)
     args.out.mkdir(parents=True, exist_ok=True)
     seeds = np.arange(11, 11 + args.train_seeds)
     batch = BatchedWorlds("hover", args.popsize * len(seeds))

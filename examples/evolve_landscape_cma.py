@@ -1,22 +1,25 @@
 """Evolve a landscape search with CMA-ES (``cma``), every candidate flown in the batched worlds at once.
 
     pip install -e '.[learn]'        # cma; no PyTorch needed for this one
-    python examples/evolve_landscape_cma.py --generations 40 --out runs/cma-landscape
+    python examples/evolve_landscape_cma.py --out runs/cma-landscape
 
-The controller is a small network (5 inputs, 4 tanh units, 3 outputs; 39 weights): it
-reads the floor camera (lightness and its change since the last step), the finken's
-velocity in its own frame and its front sonar (walls stand 3 m beyond the picture), and sets
-the x, y set points and the turn of ``finken/LandscapeSearch-v0``'s action (the height
-is held). Every generation flies ``popsize × len(train seeds)`` episodes of the
+The controller is a small network (4 inputs, 6 tanh units, 2 outputs; 44 weights): it
+reads the floor camera (lightness and its change since the last step) and the
+finken's velocity in its own frame, and sets the x, y set points of
+``finken/LandscapeSearch-v0``'s action (the height is held, the heading kept: every
+searcher starts facing the same way, so its own frame is the room's). Its velocity is
+its only memory — what the spec's random walk keeps too: its direction while the floor
+gets lighter. Every generation flies ``popsize × len(train seeds)`` episodes of the
 landscape task (``--train-seconds`` long; the evaluation flies the whole 120 s) as that
-many worlds of :class:`finken.envs.batch.BatchedWorlds`, one
-batched step for all; the fitness is the mean episode return (the lightness under it
-every step; a crash −100 and the end).
+many worlds of :class:`finken.envs.batch.BatchedWorlds`, one batched step for all; the
+fitness is the mean episode return (the lightness under it every step; a crash −100
+and the end).
 
-Written to ``--out``: ``controller.npy`` (the best parameters), ``curve.csv``/``curve.png``
-(the mean and best return of every generation) and ``evaluation.json``: the evolved
-controller, uniformly random actions, the untrained network (all weights 0) and the
-spec's random walk on held-out seeds (from 10000 on) through ``finken/LandscapeSearch-v0``
+Written to ``--out`` (refused if it holds a run, unless ``--force``): ``controller.npy``
+(the best parameters), ``curve.csv``/``curve.png`` (the mean and best return of every
+generation) and ``evaluation.json``: the evolved controller, uniformly random actions,
+the untrained network (all weights 0: it holds its place) and the spec's random walk on
+held-out seeds (from 10000 on; training never sees them) through the environment
 (the walk: ``finken.scenarios.landscape.simulate``), with the success rate and median
 time to success as ``finken bench landscape`` reports them.
 """
@@ -26,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -41,16 +45,16 @@ try:
 except ImportError:  # run from elsewhere than examples/
     from examples.learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
 
-#: lightness, its change, velocity x, y, the front sonar (it flies toward its front)
-INPUTS = np.array([18, 19, 14, 15, 0])
-HIDDEN = 4
-SIZES = [(len(INPUTS), HIDDEN), (HIDDEN,), (HIDDEN, 3), (3,)]
+#: lightness, its change, velocity x, y (its own frame)
+INPUTS = np.array([18, 19, 14, 15])
+HIDDEN = 6
+SIZES = [(len(INPUTS), HIDDEN), (HIDDEN,), (HIDDEN, 2), (2,)]
 PARAMETERS = sum(int(np.prod(s)) for s in SIZES)
-SCALE = np.array([4.0, 40.0, 1.0, 1.0, 1 / 3])  # inputs to about ±1
+SCALE = np.array([2.0, 50.0, 1.0, 1.0])  # inputs to about ±1
 
 
 def act(thetas: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """(n, 4) actions of candidates (n, PARAMETERS) for observation rows (n, 20)."""
+    """(n, 4) actions of candidates (n, PARAMETERS) for observation rows (n, 20): x, y; no turn."""
     parts, k = [], 0
     for shape in SIZES:
         size = int(np.prod(shape))
@@ -60,7 +64,7 @@ def act(thetas: np.ndarray, rows: np.ndarray) -> np.ndarray:
     x = rows[:, INPUTS].astype(np.float64) * SCALE
     hidden = np.tanh(np.einsum("ni,nih->nh", x, w1) + b1)
     out = np.tanh(np.einsum("nh,nha->na", hidden, w2) + b2)
-    return np.column_stack([out, np.zeros(len(out))])
+    return np.column_stack([out, np.zeros((len(out), 2))])
 
 
 def fitness(batch: BatchedWorlds, thetas: np.ndarray, seeds: np.ndarray, steps: int) -> np.ndarray:
@@ -89,7 +93,9 @@ def main() -> None:
     )
     parser.add_argument("--out", type=Path, default=Path("runs/cma-landscape"))
     parser.add_argument("--evaluate", type=Path, help="only evaluate saved parameters (controller.npy)")
+    parser.add_argument("--force", action="store_true", help="overwrite a run already in --out")
     args = parser.parse_args()
+    refuse_to_overwrite(args.out, "evaluation.json" if args.evaluate else "curve.csv", args.force)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.evaluate:
         evaluation = evaluate(np.load(args.evaluate), args.eval_seeds)
@@ -138,6 +144,13 @@ def main() -> None:
     }
     (args.out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))
+
+
+def refuse_to_overwrite(out: Path, name: str, force: bool) -> None:
+    """Exit 2 with one line if ``out`` already holds a run's ``name`` (nothing is overwritten by surprise)."""
+    if (out / name).exists() and not force:
+        print(f"error: {out / name} exists: give another --out or --force to overwrite it", file=sys.stderr)
+        raise SystemExit(2)
 
 
 def evaluate(best: np.ndarray, seeds: int) -> dict:

@@ -91,15 +91,17 @@ def batched_search(act, seeds: list[int], options: dict | None = None) -> list[d
     )
     rows = batch.reset(seeds=np.asarray(seeds))
     flying = np.ones(len(seeds), dtype=bool)
+    crashed = np.zeros(len(seeds), dtype=bool)
     first = np.full(len(seeds), -1)
     for k in range(steps):
         found = flying & (first < 0) & (batch.lightness >= 0.95)
         first[found] = k
         rows, _, terminated, truncated, _ = batch.step(act(rows))
+        crashed |= flying & terminated  # without stop_at_success a life ends early only by a crash
         flying &= ~(terminated | truncated)
     return [
-        {"success": bool(k >= 0), "time": round((k + 1) * 0.05, 3) if k >= 0 else None, "crashed": bool(not f)}
-        for k, f in zip(first, flying, strict=True)
+        {"success": bool(k >= 0), "time": round((k + 1) * 0.05, 3) if k >= 0 else None, "crashed": bool(c)}
+        for k, c in zip(first, crashed, strict=True)
     ]
 
 
