@@ -16,7 +16,8 @@ fitness is the mean episode return (the lightness under it every step; a crash â
 and the end).
 
 Written to ``--out`` (refused if it holds a run, unless ``--force``): ``controller.npy``
-(the best parameters), ``curve.csv``/``curve.png`` (the mean and best return of every
+(of the best candidate ever flown and the final distribution's mean, the one with the
+higher return when both fly the training seeds again), ``curve.csv``/``curve.png`` (the mean and best return of every
 generation) and ``evaluation.json``: the evolved controller, uniformly random actions,
 the untrained network (all weights 0: it holds its place) and the spec's random walk on
 held-out seeds (from 10000 on; training never sees them) through the environment
@@ -41,9 +42,9 @@ import finken.envs  # noqa: F401 - registers finken/LandscapeSearch-v0
 from finken.envs.batch import BatchedWorlds
 
 try:
-    from learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
+    from landscape_evaluation import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
 except ImportError:  # run from elsewhere than examples/
-    from examples.learn_landscape_ppo import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
+    from examples.landscape_evaluation import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
 
 #: lightness, its change, velocity x, y (its own frame)
 INPUTS = np.array([18, 19, 14, 15])
@@ -124,8 +125,20 @@ def main() -> None:
         es.tell(list(candidates), list(-values))
         curve.append((generation, generation * len(candidates) * len(seeds), float(values.mean()), float(values.max())))
         print(f"generation {generation}: mean {values.mean():.1f}, best {values.max():.1f}", flush=True)
+    # the best candidate ever flown may have been lucky on the few training seeds; the
+    # distribution's mean is what the search converged to: fly both again, keep the better
+    finalists = {"best candidate": np.asarray(es.result.xbest), "distribution mean": np.asarray(es.result.xfavorite)}
+    again = BatchedWorlds(
+        "landscape",
+        2 * len(seeds),
+        action_mode=options["action_mode"],
+        height_range=options["height_range"],
+        max_steps=steps,
+    )
+    refit = fitness(again, np.array(list(finalists.values())), seeds, steps)
+    chosen = list(finalists)[int(np.argmax(refit))]
+    best = finalists[chosen]
     wall = time.perf_counter() - start
-    best = np.asarray(es.result.xbest)
     np.save(args.out / "controller.npy", best)
     with open(args.out / "curve.csv", "w") as file:
         file.write("generation,episodes,mean_return,best_return\n")
@@ -138,6 +151,8 @@ def main() -> None:
         "popsize": args.popsize,
         "train_seeds": seeds.tolist(),
         "episodes_flown": curve[-1][1],
+        "finalists_on_the_training_seeds": {k: round(float(v), 2) for k, v in zip(finalists, refit, strict=True)},
+        "chosen": chosen,
         "training_wall_s": round(wall, 1),
         "load_average": [round(v, 2) for v in os.getloadavg()],
         "evaluation": evaluation,

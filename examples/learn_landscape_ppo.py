@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import time
 from pathlib import Path
 
@@ -41,16 +40,13 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 
 from finken.envs.vector import FinkenVectorEnv
-from finken.scenarios.landscape import simulate
 
 try:
+    from landscape_evaluation import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
     from sb3_adapters import VectorToSB3
 except ImportError:  # run from elsewhere than examples/
+    from examples.landscape_evaluation import DURATION, ENV_ID, EVAL_SEED, batched_search, spec_walk, statistics_of
     from examples.sb3_adapters import VectorToSB3
-
-ENV_ID = "finken/LandscapeSearch-v0"
-EVAL_SEED = 10000
-DURATION = 120.0
 
 
 class Curve(BaseCallback):
@@ -71,61 +67,6 @@ class Curve(BaseCallback):
             returns = [e["r"] for e in recent]
             lengths = [e["l"] for e in recent]
             self.points.append((self.num_timesteps, float(np.mean(returns)), float(np.mean(lengths))))
-
-
-def batched_search(act, seeds: list[int], options: dict | None = None) -> list[dict]:
-    """Held-out episodes of ``act(rows (n, 20)) -> actions (n, 4)``, all seeds at once: success and time.
-
-    Flown as :class:`~finken.envs.batch.BatchedWorlds` (each world is ``gym.make(ENV_ID)``
-    with that seed, bit for bit — tests/test_envs_vector.py); a world's first life only
-    (a crash ends it). Success and time as the scenario's record counts them
-    (``finken.landscape.search.Search``): the first reading ≥ 0.95 among the readings
-    the searcher acted on, at (step + 1) · 50 ms.
-    """
-    from finken.envs.batch import BatchedWorlds
-
-    options = options or gym.spec(ENV_ID).kwargs
-    steps = int(options["max_steps"])
-    batch = BatchedWorlds(
-        "landscape", len(seeds), action_mode=options["action_mode"], height_range=options["height_range"]
-    )
-    rows = batch.reset(seeds=np.asarray(seeds))
-    flying = np.ones(len(seeds), dtype=bool)
-    crashed = np.zeros(len(seeds), dtype=bool)
-    first = np.full(len(seeds), -1)
-    for k in range(steps):
-        found = flying & (first < 0) & (batch.lightness >= 0.95)
-        first[found] = k
-        rows, _, terminated, truncated, _ = batch.step(act(rows))
-        crashed |= flying & terminated  # without stop_at_success a life ends early only by a crash
-        flying &= ~(terminated | truncated)
-    return [
-        {"success": bool(k >= 0), "time": round((k + 1) * 0.05, 3) if k >= 0 else None, "crashed": bool(c)}
-        for k, c in zip(first, crashed, strict=True)
-    ]
-
-
-def statistics_of(runs: list[dict]) -> dict:
-    times = [r["time"] for r in runs if r["success"]]
-    out = {
-        "runs": len(runs),
-        "successes": len(times),
-        "success_rate": round(len(times) / len(runs), 4),
-        "median_time_to_success_s": round(statistics.median(times), 3) if times else None,
-    }
-    if any("crashed" in r for r in runs):
-        out["crashed_before_the_end"] = sum(bool(r.get("crashed")) for r in runs)
-    return out
-
-
-def spec_walk(seeds: list[int]) -> list[dict]:
-    """The spec's random walk (``finken bench landscape``'s ``spec`` strategy) on the same seeds."""
-    texture = gym.make(ENV_ID).unwrapped.multi.scenario.texture
-    runs = []
-    for seed in seeds:
-        search = simulate(texture, "spec", seed, DURATION)
-        runs.append({"success": search.success, "time": search.time_to_success})
-    return runs
 
 
 def evaluate(model, seeds: int) -> dict:
