@@ -4,9 +4,12 @@ Finkens are free rigid bodies held in *slots*. The world is compiled for a capac
 of slots; a slot that holds no finken is *parked*: far below the floor, its collision
 sphere switched off, its weight carried by an applied force, so it never moves and
 never touches anything. Adding a finken fills a parked slot (no recompilation);
-only when the pool is full is the model rebuilt, with room to spare, and every
+only when the pool is full is the model rebuilt, half as big again, and every
 existing body's state (positions, velocities, solver warm start) copied over bit
-for bit. Rotor forces are written straight into ``qfrc_applied``: MuJoCo's site
+for bit. Pools above :data:`~finken.pool.CHECK_CAPACITY` slots are not compiled
+(MuJoCo's compiler is quadratic in the number of bodies: 36 s for 10,000) but
+written by a :class:`~finken.pool.PoolWriter`, byte for byte the same model in
+linear time. Rotor forces are written straight into ``qfrc_applied``: MuJoCo's site
 actuators cost far more with many finkens (docs/architecture.md).
 
 Layout: every body has exactly one free joint, so ``qpos`` is (capacity, 7) —
@@ -18,15 +21,20 @@ free joints). That is why body torques need no rotation while thrust does.
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import mujoco
 import numpy as np
 
 from .airframe import GRAVITY, Airframe
+from .errors import FinkenError
+from .pool import CHECK_CAPACITY, PoolWriter
 from .scene import Scene
 
 PARKING_DEPTH = -100.0
 PARKING_SPACING = 1.0
+#: MuJoCo's broad phase packs two body ids into one 32-bit int: at most 65,535 bodies.
+MAX_CAPACITY = 0xFFFF - 1
 
 
 def _num(*values: float) -> str:
@@ -37,38 +45,64 @@ def _num(*values: float) -> str:
 def _room_geoms(scene: Scene) -> str:
     lo, hi = scene.wall_boxes()
     walls = "\n".join(
-        f'<geom name="wall{k}" type="box" pos="{_num(*(low + high) / 2)}" size="{_num(*(high - low) / 2)}"/>'
-        for k, (low, high) in enumerate(zip(lo, hi, strict=True))
+        f'<geom type="box" pos="{_num(*(low + high) / 2)}" size="{_num(*(high - low) / 2)}"/>'
+        for low, high in zip(lo, hi, strict=True)
     )
     fx, fy = scene.floor_size
-    return f'<geom name="floor" type="plane" size="{_num(fx / 2, fy / 2, 0.1)}"/>\n{walls}'
+    return f'<geom type="plane" size="{_num(fx / 2, fy / 2, 0.1)}"/>\n{walls}'
 
 
-def build_model(scene: Scene, airframe: Airframe, physics_dt: float, capacity: int) -> mujoco.MjModel:
-    """Compile the room and ``capacity`` parked finken slots."""
+def arena_megabytes(capacity: int) -> int:
+    """MuJoCo's scratch memory for ``capacity`` slots, in MiB.
+
+    Every step MuJoCo's broad phase reserves an all-pairs list of nbody²/2 ints and
+    the sweep-and-prune another ncollide²/2 ints (ncollide: the finkens with collisions
+    on), so ~4·nbody² bytes at worst; contacts and constraint rows take ~20 kB per
+    slot. Untouched arena pages cost address space, not memory.
+    """
+    nbody = capacity + 1
+    return 16 + math.ceil(4 * nbody * nbody / 2**20) + capacity // 50
+
+
+def model_xml(scene: Scene, airframe: Airframe, physics_dt: float, capacity: int) -> str:
+    """MJCF of the room and ``capacity`` parked slots (no names: nothing looks them up)."""
     body = (
         f'<freejoint/><inertial pos="0 0 0" mass="{_num(airframe.mass)}" diaginertia="{_num(*airframe.inertia)}"/>'
         f'<geom type="sphere" size="{_num(airframe.collision_radius)}" contype="0" conaffinity="0"/></body>'
     )
-    bodies = "\n".join(f'<body name="slot{k}" pos="{_num(*parking_position(k))}">{body}' for k in range(capacity))
-    # Broad phase needs O(ngeom²) bytes of scratch memory; give MuJoCo room for it.
-    ngeom = capacity + 5
-    memory_mb = 16 + math.ceil(3 * ngeom * ngeom / 2**20) + capacity // 50
-    xml = f"""<mujoco model="finken">
-  <size memory="{memory_mb}M"/>
+    bodies = "\n".join(f'<body pos="{_num(*parking_position(k))}">{body}' for k in range(capacity))
+    return f"""<mujoco model="finken">
+  <size memory="{arena_megabytes(capacity)}M"/>
   <option timestep="{_num(physics_dt)}" gravity="0 0 {_num(-GRAVITY)}" integrator="Euler"/>
   <worldbody>
 {_room_geoms(scene)}
 {bodies}
   </worldbody>
 </mujoco>"""
-    return mujoco.MjModel.from_xml_string(xml)
+
+
+def build_model(scene: Scene, airframe: Airframe, physics_dt: float, capacity: int) -> mujoco.MjModel:
+    """Compile the room and ``capacity`` parked finken slots with MuJoCo's compiler.
+
+    O(capacity²): see :mod:`finken.pool` for the linear-time way that
+    :class:`PhysicsWorld` takes for large pools.
+    """
+    return mujoco.MjModel.from_xml_string(model_xml(scene, airframe, physics_dt, capacity))
 
 
 def parking_position(slot: int) -> np.ndarray:
     """A distinct spot far below the floor for an empty slot."""
     side = 64
     return np.array([(slot % side) * PARKING_SPACING, (slot // side) * PARKING_SPACING, PARKING_DEPTH])
+
+
+def parking_positions(slots: np.ndarray) -> np.ndarray:
+    """:func:`parking_position` of many slots, (n, 3)."""
+    slots = np.asarray(slots)
+    side = 64
+    return np.column_stack(
+        [(slots % side) * PARKING_SPACING, (slots // side) * PARKING_SPACING, np.full(len(slots), PARKING_DEPTH)]
+    )
 
 
 class PhysicsWorld:
@@ -79,6 +113,7 @@ class PhysicsWorld:
         self.airframe = airframe
         self.physics_dt = physics_dt
         self.active = np.zeros(0, dtype=bool)
+        self._writer: PoolWriter | None = None
         self._compile(capacity)
 
     # ------------------------------------------------------------------ layout
@@ -86,8 +121,20 @@ class PhysicsWorld:
     def capacity(self) -> int:
         return len(self.active)
 
+    def _build(self, capacity: int) -> mujoco.MjModel:
+        """The model of ``capacity`` slots: compiled if small, else written (same bytes)."""
+        if capacity > CHECK_CAPACITY:
+            if self._writer is None:
+                xml_of = partial(model_xml, self.scene, self.airframe, self.physics_dt)
+                self._writer = PoolWriter(xml_of, parking_positions, lambda n: arena_megabytes(n) * 2**20)
+            if self._writer.valid:
+                return self._writer.model(capacity)
+        return build_model(self.scene, self.airframe, self.physics_dt, capacity)
+
     def _compile(self, capacity: int) -> None:
-        model = build_model(self.scene, self.airframe, self.physics_dt, capacity)
+        if capacity > MAX_CAPACITY:
+            raise FinkenError(f"{capacity} finkens are more than MuJoCo can hold in one world ({MAX_CAPACITY})")
+        model = self._build(capacity)
         data = mujoco.MjData(model)
         old = getattr(self, "data", None)
         n_old = self.capacity
@@ -117,7 +164,7 @@ class PhysicsWorld:
         free = np.flatnonzero(~self.active)
         if len(free) < count:
             needed = self.capacity + count - len(free)
-            self.reserve(max(needed, int(self.capacity * 1.5), 4))
+            self.reserve(max(needed, min(int(self.capacity * 1.5), MAX_CAPACITY), 4))
             free = np.flatnonzero(~self.active)
         return free[:count]
 
@@ -139,8 +186,8 @@ class PhysicsWorld:
         self._set_collisions(slots, True)
 
     def park(self, slots: np.ndarray) -> None:
-        for slot in np.atleast_1d(slots):
-            self.qpos[slot, :3] = parking_position(int(slot))
+        slots = np.atleast_1d(slots)
+        self.qpos[slots, :3] = parking_positions(slots)
         self.qpos[slots, 3:] = (1.0, 0.0, 0.0, 0.0)
         self.qvel[slots] = 0.0
         self.data.qacc_warmstart.reshape(-1, 6)[slots] = 0.0
