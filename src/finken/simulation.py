@@ -158,8 +158,8 @@ class Simulation:
         self._slots = np.zeros(0, dtype=np.int64)
         self._next_id = 0
         self._cache: dict[str, Any] = {}  # state and readings of the current step
-        for placement in self.scene.finkens:
-            self.add_finken(placement.position, placement.yaw)
+        if self.scene.finkens:  # one call: one pool of the right size, ids 0, 1, … in scene order
+            self.add_finkens([p.position for p in self.scene.finkens], [p.yaw for p in self.scene.finkens])
 
     # ----------------------------------------------------------------- finkens
     @property
