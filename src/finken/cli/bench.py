@@ -52,6 +52,12 @@ def _aggregation(args) -> dict:
     return aggregation.run(seeds=args.seeds or 20, duration=30.0 if args.quick else 120.0)
 
 
+def _scale(args) -> dict:
+    from ..bench import scale
+
+    return scale.run(args.finkens or (1000, 3000, 10000, 30000), quick=args.quick)
+
+
 def _viewer(args) -> dict:
     from ..bench import viewer
 
@@ -65,6 +71,7 @@ BENCHMARKS = {
     "landscape": _landscape,
     "viewer": _viewer,
     "aggregation": _aggregation,
+    "scale": _scale,
 }
 
 
