@@ -122,3 +122,17 @@ def test_more_finkens_than_mujoco_holds_are_refused():
     sim = Simulation(Scene(), seed=0)
     with pytest.raises(FinkenError, match="more than MuJoCo can hold"):
         sim.world.reserve(MAX_CAPACITY + 1)
+
+
+def test_a_writer_that_fails_its_self_check_is_not_used(monkeypatch):
+    import finken.pool
+
+    monkeypatch.setattr(finken.pool, "_COMPUTED", set())  # parking positions are not affine: invalid
+    sim = Simulation(Scene.for_finkens(100), seed=0)
+    sim.add_finkens(grid_positions(sim.scene, 100))
+    assert sim.world._writer is not None and not sim.world._writer.valid
+    monkeypatch.undo()
+    written = Simulation(sim.scene, seed=0)
+    written.add_finkens(grid_positions(sim.scene, 100))
+    assert written.world._writer.valid
+    assert save(sim.world.model) == save(written.world.model)  # compiled instead: the same model

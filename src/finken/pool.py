@@ -112,7 +112,6 @@ class PoolWriter:
                  arena_bytes: Callable[[int], int]) -> None:
         self.parking, self.arena_bytes = parking, arena_bytes
         two, three = (mujoco.MjModel.from_xml_string(xml_of(k)) for k in (2, 3))
-        self.template = two
         self.sizes2 = np.array([int(getattr(two, n)) for n in SIZE_NAMES], np.int64)
         self.sizes3 = np.array([int(getattr(three, n)) for n in SIZE_NAMES], np.int64)
         self.rules = {name: _Rule(_array(two, name), _array(three, name)) for name in ARRAY_NAMES}
@@ -127,7 +126,10 @@ class PoolWriter:
         self.valid &= all(rule.affine or name in _COMPUTED for name, rule in self.rules.items())
         if self.valid:
             compiled = mujoco.MjModel.from_xml_string(xml_of(CHECK_CAPACITY))
-            self.valid = save(self.model(CHECK_CAPACITY)) == save(compiled)
+            try:
+                self.valid = save(self.model(CHECK_CAPACITY)) == save(compiled)
+            except ValueError:  # MuJoCo refused the written model
+                self.valid = False
 
     def _learn_slot(self, two: mujoco.MjModel) -> None:
         """What one slot contributes to the sums and bounds the compiler takes over all slots."""
