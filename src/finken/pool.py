@@ -81,8 +81,8 @@ class _Rule:
         self.fixed = len(two) - 2 * self.block
         wide = np.int64 if self.dtype.kind in "iub" else self.dtype
         p2, p3 = two[: self.fixed].astype(wide), three[: self.fixed].astype(wide)
-        b20, b21 = (two[self.fixed + k * self.block: self.fixed + (k + 1) * self.block].astype(wide) for k in (0, 1))
-        b30 = three[self.fixed: self.fixed + self.block].astype(wide)
+        b20, b21 = (two[self.fixed + k * self.block : self.fixed + (k + 1) * self.block].astype(wide) for k in (0, 1))
+        b30 = three[self.fixed : self.fixed + self.block].astype(wide)
         self.prefix, self.block0 = p2, b20
         if self.dtype.kind == "f":  # numbers must repeat exactly; no arithmetic on floats
             same = p2.tobytes() == p3.tobytes() and (self.block == 0 or b20.tobytes() == b21.tobytes() == b30.tobytes())
@@ -108,8 +108,12 @@ class PoolWriter:
     positions in it; ``arena_bytes(capacity)`` its ``<size memory>``.
     """
 
-    def __init__(self, xml_of: Callable[[int], str], parking: Callable[[np.ndarray], np.ndarray],
-                 arena_bytes: Callable[[int], int]) -> None:
+    def __init__(
+        self,
+        xml_of: Callable[[int], str],
+        parking: Callable[[np.ndarray], np.ndarray],
+        arena_bytes: Callable[[int], int],
+    ) -> None:
         self.parking, self.arena_bytes = parking, arena_bytes
         two, three = (mujoco.MjModel.from_xml_string(xml_of(k)) for k in (2, 3))
         self.sizes2 = np.array([int(getattr(two, n)) for n in SIZE_NAMES], np.int64)
@@ -118,7 +122,7 @@ class PoolWriter:
         blob = save(two)
         arrays = sum(_array(two, name).nbytes for name in ARRAY_NAMES)
         self.header = blob[:_HEADER_BYTES]
-        self.structs = blob[_HEADER_BYTES + 8 * len(SIZE_NAMES): len(blob) - arrays]  # opt, vis, stat, flags
+        self.structs = blob[_HEADER_BYTES + 8 * len(SIZE_NAMES) : len(blob) - arrays]  # opt, vis, stat, flags
         self._learn_slot(two)
         slack = {int(m.nbuffer) - _buffer_bytes({n: _array(m, n) for n in ARRAY_NAMES}) for m in (two, three)}
         self.buffer_slack = slack.pop()  # room mj_makeModel leaves to align the buffer itself
@@ -160,7 +164,7 @@ class PoolWriter:
             raise ValueError("a written pool has at least 2 slots")
         sizes = self.sizes2 + (self.sizes3 - self.sizes2) * (capacity - 2)
         arrays = {name: rule.at(capacity) for name, rule in self.rules.items()}
-        self._compute(arrays, capacity, dict(zip(SIZE_NAMES, sizes.tolist())))
+        self._compute(arrays, capacity, dict(zip(SIZE_NAMES, sizes.tolist(), strict=True)))
         sizes[SIZE_NAMES.index("narena")] = self.arena_bytes(capacity)
         sizes[SIZE_NAMES.index("nbuffer")] = _buffer_bytes(arrays) + self.buffer_slack
         blob = b"".join([self.header, sizes.tobytes(), self.structs, *(arrays[n].tobytes() for n in ARRAY_NAMES)])

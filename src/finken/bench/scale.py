@@ -22,6 +22,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import mujoco
@@ -35,9 +36,12 @@ from .core import best_seconds_per_step, full_stack, grid_positions, mujoco_only
 def write_scene_toml(path: Path, scene: Scene, positions: np.ndarray, yaws=None) -> None:
     """A scene file of ``scene``'s room with one ``[[finkens]]`` entry per position."""
     yaws = np.zeros(len(positions)) if yaws is None else np.asarray(yaws, dtype=float)
-    lines = [f"room_size = [{float(scene.room_size[0])!r}, {float(scene.room_size[1])!r}]",
-             f"wall_height = {float(scene.wall_height)!r}", f"wall_thickness = {float(scene.wall_thickness)!r}"]
-    for (x, y, z), yaw in zip(np.asarray(positions, dtype=float), yaws):
+    lines = [
+        f"room_size = [{float(scene.room_size[0])!r}, {float(scene.room_size[1])!r}]",
+        f"wall_height = {float(scene.wall_height)!r}",
+        f"wall_thickness = {float(scene.wall_thickness)!r}",
+    ]
+    for (x, y, z), yaw in zip(np.asarray(positions, dtype=float), yaws, strict=True):
         lines += ["[[finkens]]", f"position = [{float(x)!r}, {float(y)!r}, {float(z)!r}]", f"yaw = {float(yaw)!r}"]
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
@@ -70,7 +74,7 @@ def measure(count: int, steps: int, repeats: int) -> dict:
         from_file, file_s = _timed(lambda: Simulation(Scene.from_toml(path), seed=0))
     same = api.world.qpos.tobytes() == from_file.world.qpos.tobytes()
     del from_file
-    _, grow_s = _timed(lambda: api.add_finken((0.0, 0.0, 1.0)))
+    _, grow_s = _timed(partial(api.add_finken, (0.0, 0.0, 1.0)))
     grown_to = api.world.capacity
     del api
     full, bare = _api_world(scene, positions), _api_world(scene, positions)  # full pools, as in bench core
@@ -106,8 +110,10 @@ def steps_for(count: int, quick: bool) -> int:
 def run(counts=(1000, 3000, 10000, 30000), quick: bool = False) -> dict:
     results = []
     for count in counts:
-        code = (f"import json; from finken.bench.scale import measure; "
-                f"print(json.dumps(measure({int(count)}, {steps_for(count, quick)}, {2 if quick else 3})))")
+        code = (
+            f"import json; from finken.bench.scale import measure; "
+            f"print(json.dumps(measure({int(count)}, {steps_for(count, quick)}, {2 if quick else 3})))"
+        )
         done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=dict(os.environ))
         if done.returncode != 0:
             results.append({"finkens": count, "error": done.stderr.strip().splitlines()[-1:]})
