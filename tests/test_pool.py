@@ -90,6 +90,8 @@ def test_a_grown_pool_steps_like_a_pool_built_that_size():
     built.set_commands(throttle=50, pitch=np.linspace(-2, 2, 200))
     built.step(4)
     assert grown.world.qpos.tobytes() == built.world.qpos.tobytes()
+    for world in (grown.world, built.world):  # as compiled: every finken's collisions on (a step leaves some off)
+        world._set_collisions(np.flatnonzero(world.active), True)
     assert save(grown.world.model) == save(built.world.model)
     grown.step(10)
     built.step(10)

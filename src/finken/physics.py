@@ -12,6 +12,13 @@ written by a :class:`~finken.pool.PoolWriter`, byte for byte the same model in
 linear time. Rotor forces are written straight into ``qfrc_applied``: MuJoCo's site
 actuators cost far more with many finkens (docs/architecture.md).
 
+Before each step the finkens that cannot touch anything before it ends are left out
+of MuJoCo's collision detection (:mod:`finken.broadphase`): the same contacts, found
+in a fraction of the time. The model has no springs and no dampers, so MuJoCo is
+told to skip its passive forces (zero either way), and MuJoCo's profiling timers are
+off by default (:func:`mujoco_timers`): reading the clock some forty times a step
+costs about a quarter of a small world's step.
+
 Layout: every body has exactly one free joint, so ``qpos`` is (capacity, 7) —
 position, quaternion (w, x, y, z) — and ``qvel``/``qfrc_applied`` are (capacity, 6):
 world-frame linear, then **body-frame** angular components (MuJoCo's convention for
@@ -20,12 +27,15 @@ free joints). That is why body torques need no rotation while thrust does.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from functools import partial
 
 import mujoco
+import numba
 import numpy as np
 
+from . import broadphase
 from .airframe import GRAVITY, Airframe
 from .errors import FinkenError
 from .pool import CHECK_CAPACITY, PoolWriter
@@ -73,7 +83,9 @@ def model_xml(scene: Scene, airframe: Airframe, physics_dt: float, capacity: int
     bodies = "\n".join(f'<body pos="{_num(*parking_position(k))}">{body}' for k in range(capacity))
     return f"""<mujoco model="finken">
   <size memory="{arena_megabytes(capacity)}M"/>
-  <option timestep="{_num(physics_dt)}" gravity="0 0 {_num(-GRAVITY)}" integrator="Euler"/>
+  <option timestep="{_num(physics_dt)}" gravity="0 0 {_num(-GRAVITY)}" integrator="Euler">
+    <flag spring="disable" damper="disable"/>
+  </option>
   <worldbody>
 {_room_geoms(scene)}
 {bodies}
@@ -105,21 +117,68 @@ def parking_positions(slots: np.ndarray) -> np.ndarray:
     )
 
 
+@numba.cfunc("float64()", cache=True)
+def _no_time():  # pragma: no cover - compiled
+    return 0.0
+
+
+_NO_TIME = ctypes.CFUNCTYPE(ctypes.c_double)(_no_time.address)
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+#: The warnings with which MuJoCo resets an unstable state (mj_checkPos/Vel/Acc).
+_RESETS = [
+    int(w)
+    for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+]
+_timers_chosen = False
+
+
+def mujoco_timers(enabled: bool) -> None:
+    """Let MuJoCo time its pipeline (``mjData.timer``) or not, for the whole process.
+
+    finken turns the timers off when its first world is built, unless this was called
+    before: they only serve MuJoCo's profiler. Off, MuJoCo's time callback returns 0.
+    """
+    global _timers_chosen
+    _timers_chosen = True
+    mujoco.set_mjcb_time(None if enabled else _NO_TIME)
+
+
 class PhysicsWorld:
-    """The MuJoCo model and data, with views of the per-slot state."""
+    """The MuJoCo model and data, with views of the per-slot state.
+
+    ``cull`` (default True) leaves finkens that cannot touch anything during a step out
+    of MuJoCo's collision detection (:mod:`finken.broadphase`; the same trajectories);
+    ``threads`` > 1 runs that test on several threads.
+    """
 
     def __init__(self, scene: Scene, airframe: Airframe, physics_dt: float, capacity: int = 0) -> None:
+        if not _timers_chosen:
+            mujoco_timers(False)
         self.scene = scene
         self.airframe = airframe
         self.physics_dt = physics_dt
+        self.cull = True
+        self.threads = 1
+        self.colliding = 0  # finkens left in MuJoCo's collision detection at the last step
         self.active = np.zeros(0, dtype=bool)
+        self._active_count = 0
         self._writer: PoolWriter | None = None
+        lo, hi = scene.wall_boxes()
+        inner = scene.inner_half_extent
+        room = [lo[:, 0].min(), lo[:, 1].min(), hi[:, 0].max(), hi[:, 1].max(), inner[0], inner[1], hi[:, 2].min()]
+        self._walls = (np.ascontiguousarray(lo), np.ascontiguousarray(hi), np.array(room, dtype=float))
+        self._cull_params: dict[int, np.ndarray] = {}
         self._compile(capacity)
 
     # ------------------------------------------------------------------ layout
     @property
     def capacity(self) -> int:
         return len(self.active)
+
+    @property
+    def active_count(self) -> int:
+        """Slots holding a finken."""
+        return self._active_count
 
     def _build(self, capacity: int) -> mujoco.MjModel:
         """The model of ``capacity`` slots: compiled if small, else written (same bytes)."""
@@ -149,6 +208,16 @@ class PhysicsWorld:
         self.qvel = data.qvel.reshape(capacity, 6)
         self.qfrc = data.qfrc_applied.reshape(capacity, 6)
         self.geom_of_slot = np.arange(capacity) + model.ngeom - capacity
+        self._saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+        self._timestep = float(model.opt.timestep)
+        self._warnings = data.warning.number  # a view: MuJoCo's warning counters
+        self._switches = broadphase.CollisionSwitches(
+            model.geom_contype,
+            model.geom_conaffinity,
+            model.body_contype,
+            model.body_conaffinity,
+            model.ngeom - capacity,
+        )
         grow = capacity - n_old
         self.active = np.concatenate([self.active, np.zeros(grow, dtype=bool)])
         self._set_collisions(np.flatnonzero(self.active), True)
@@ -183,6 +252,7 @@ class PhysicsWorld:
         self.qvel[slots] = 0.0
         self.data.qacc_warmstart.reshape(-1, 6)[slots] = 0.0
         self.active[slots] = True
+        self._active_count = int(np.count_nonzero(self.active))
         self._set_collisions(slots, True)
 
     def park(self, slots: np.ndarray) -> None:
@@ -192,6 +262,7 @@ class PhysicsWorld:
         self.qvel[slots] = 0.0
         self.data.qacc_warmstart.reshape(-1, 6)[slots] = 0.0
         self.active[slots] = False
+        self._active_count = int(np.count_nonzero(self.active))
         self._set_collisions(slots, False)
 
     # ------------------------------------------------------------------ step
@@ -204,7 +275,49 @@ class PhysicsWorld:
         normal flight and the drag's time constant is ~2 s, so holding them is
         accurate, and MuJoCo runs all substeps in one call.
         """
-        mujoco.mj_step(self.model, self.data, nstep=substeps)
+        model, data = self.model, self.data
+        culled = False
+        if self.cull:
+            self.colliding = broadphase.update(
+                self._switches,
+                self.qpos,
+                self.qvel,
+                self.qfrc,
+                self.active,
+                *self._walls,
+                self._params(substeps),
+                self.threads,
+            )
+            culled = self.colliding < self._active_count
+        if culled:  # kept in case MuJoCo resets itself mid-step (below)
+            mujoco.mj_getState(model, data, self._saved, _STATE)
+            warnings, expected = self._warnings.copy(), data.time
+            for _ in range(substeps):
+                expected += self._timestep  # as MuJoCo advances its clock
+        mujoco.mj_step(model, data, nstep=substeps)
+        if culled and (data.time != expected or not np.array_equal(self._warnings, warnings)):
+            # MuJoCo found the state unstable and reset it to the model's initial state in
+            # the middle of the step (its clock restarts, its warning counters change),
+            # where finkens switched off might touch something: the step again from where
+            # it began, everything switched on.
+            mujoco.mj_setState(model, data, self._saved, _STATE)
+            self._warnings[:] = warnings
+            self._set_collisions(np.flatnonzero(self.active), True)
+            self.colliding = self._active_count
+            mujoco.mj_step(model, data, nstep=substeps)
+
+    def _params(self, substeps: int) -> np.ndarray:
+        """What :func:`finken.broadphase.update` needs to know about a step of ``substeps``."""
+        params = self._cull_params.get(substeps)
+        if params is None:
+            h = self.physics_dt
+            horizon = substeps * h
+            gravity = float(self.model.opt.gravity[2])
+            params = np.array(
+                [self.airframe.mass, gravity, self.airframe.collision_radius, horizon, horizon * (horizon + h) / 2, 0.0]
+            )
+            self._cull_params[substeps] = params
+        return params
 
     @property
     def time(self) -> float:

@@ -34,9 +34,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike
+
+from ..compiled import kernel, small_kernel
 
 __all__ = [
     "cone_box",
@@ -53,12 +54,6 @@ __all__ = [
     "ray_sphere_distance",
 ]
 
-#: How every compiled function of the sensors is built: cached on disk, IEEE division
-#: (``inf`` on x / 0 instead of an exception), no fast-math (the results are exact).
-kernel = numba.njit(cache=True, error_model="numpy")
-#: The same for small scalar functions called in hot loops: inlined into the caller
-#: (numba does not inline one compiled function into another by itself).
-small_kernel = numba.njit(cache=True, error_model="numpy", inline="always")
 
 #: Relative tolerance of "inside the cone" tests on computed candidate points: round-off
 #: must not reject a point that lies on the cone's surface by construction.
