@@ -80,7 +80,7 @@ def test_finkens_near_the_floor_walls_or_each_other_stay_in():
         ]
     )
     sim.set_commands(throttle=50)
-    sim.step()
+    sim.step(2)  # (a world's first step is taken with everyone in: a restarted clock cannot be told from it)
     on = sim.world.model.body_contype[1 : sim.finken_count + 1].astype(bool)
     assert on.tolist() == [False, True, True, True, True, False]
 

@@ -184,3 +184,40 @@ def test_simulated_time_goes_on_when_the_first_finken_joins_an_empty_room():
     assert sim.time == pytest.approx(1.0)
     sim.step()
     assert sim.time == pytest.approx(1.05)
+
+
+def test_state_and_readings_are_complete_and_share_a_read_only_id_array():
+    from dataclasses import fields
+
+    from finken.simulation import Readings, State
+
+    sim = hovering(count=3)
+    sim.step()
+    state, readings = sim.state, sim.sense()
+    assert set(vars(state)) == {f.name for f in fields(State)}
+    assert set(vars(readings)) == {f.name for f in fields(Readings)}
+    assert state.ids is readings.ids and not state.ids.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        state.ids[0] = 7
+    ids = sim.ids
+    ids[0] = 7  # a copy
+    assert sim.ids[0] == 0 and sim.state is state  # computed once per step
+    sim.step()
+    assert sim.state is not state and state.positions.tobytes() != sim.state.positions.tobytes()
+
+
+def test_command_rows_set_all_four_at_once_and_nan_keeps_a_command():
+    sim, reference = hovering(count=3), hovering(count=3)
+    rows = np.array([[1.0, 2.0, np.nan, 55.0], [-1.0, np.nan, 30.0, 45.0], [0.5, 0.0, -20.0, np.nan]])
+    sim.set_command_rows(rows)
+    before = reference.commands
+    reference.set_commands(pitch=rows[:, 0], roll=[2.0, 0.0, 0.0], yaw=[before[0, 2], 30.0, -20.0])
+    reference.set_commands(throttle=[55.0, 45.0, before[2, 3]])
+    assert sim.commands.tobytes() == reference.commands.tobytes()
+    with pytest.raises(FinkenError, match=r"throttle must be within 0–100 %, got 40\.0–101\.0"):
+        sim.set_command_rows([[0, 0, 0, 40.0], [0, 0, 0, 101.0], [0, 0, 0, np.nan]])
+    with pytest.raises(FinkenError, match="yaw commands must be finite"):
+        sim.set_command_rows([[0, 0, np.inf, 40.0]] * 3)
+    with pytest.raises(FinkenError, match=r"shape \(2, 4\); expected \(3, 4\)"):
+        sim.set_command_rows(np.zeros((2, 4)))
+    assert sim.commands.tobytes() == reference.commands.tobytes()  # a refused call writes nothing

@@ -116,6 +116,10 @@ class AttitudeController:
         self.rotors = np.column_stack([r[:, 0], r[:, 1], PITCH_SIGNS, ROLL_SIGNS, SPIN_SIGNS])
         self.integral = np.zeros((capacity, 3))
         self.previous = np.zeros((capacity, 3))
+        a = airframe
+        self._constants = np.array(
+            [a.base_per_throttle, a.thrust_per_unit, a.torque_per_unit, a.drag, a.mass * GRAVITY]
+        )
 
     def resize(self, capacity: int) -> None:
         """Grow the per-slot state, keeping existing slots exactly."""
@@ -139,22 +143,8 @@ class AttitudeController:
         velocity (world frame) and the rotors' torque (body frame, as MuJoCo's free
         joints take it); parked slots get a force that carries their weight.
         """
-        a = self.airframe
         _control_step(
-            qpos,
-            qvel,
-            commands,
-            active,
-            self.integral,
-            self.previous,
-            self.gains,
-            self.rotors,
-            a.base_per_throttle,
-            a.thrust_per_unit,
-            a.torque_per_unit,
-            a.drag,
-            a.mass * GRAVITY,
-            qfrc,
+            qpos, qvel, commands, active, self.integral, self.previous, self.gains, self.rotors, self._constants, qfrc
         )
 
 
@@ -168,13 +158,16 @@ def _control_step(
     previous,
     gains,
     rotors,
-    base_per_throttle,
-    thrust_per_unit,
-    torque_per_unit,
-    drag,
-    weight,
+    constants,
     qfrc,
 ):  # pragma: no cover - compiled
+    base_per_throttle, thrust_per_unit, torque_per_unit, drag, weight = (
+        constants[0],
+        constants[1],
+        constants[2],
+        constants[3],
+        constants[4],
+    )
     deg = np.pi / 180.0
     for k in range(qpos.shape[0]):
         if not active[k]:

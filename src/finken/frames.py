@@ -28,7 +28,11 @@ Quaternions follow MuJoCo: (w, x, y, z), body to world.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from .compiled import kernel, small_kernel
 
 #: Unit axes of the four side sensors and the bottom sensor in the body frame.
 SENSOR_NAMES = ("front", "back", "left", "right", "bottom")
@@ -84,13 +88,56 @@ def euler_from_rotation(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def euler_from_quat(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Spec angles (pitch, roll, yaw) in degrees straight from (..., 4) unit quaternions.
 
-    The same entries of R as :func:`euler_from_rotation`, without building R.
+    The same entries of R as :func:`euler_from_rotation`, without building R. The
+    arguments of arcsin and arctan2 come from one compiled pass (:func:`euler_row`);
+    numpy's arcsin and arctan2 (whose last bits differ from the C library's) then
+    give the angles (:func:`finish_euler`).
     """
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    pitch = np.arcsin(np.clip(-2 * (x * z - w * y), -1.0, 1.0))
-    roll = -np.arctan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
-    yaw = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
-    return np.degrees(pitch), np.degrees(roll), np.degrees(yaw)
+    q = np.asarray(q, dtype=float)
+    shape = q.shape[:-1]
+    angles, ratios = euler_buffers(math.prod(shape))
+    _euler_arguments(np.ascontiguousarray(q.reshape(-1, 4)), angles, ratios)
+    finish_euler(angles, ratios)
+    return angles[0].reshape(shape), angles[1].reshape(shape), angles[2].reshape(shape)
+
+
+def euler_buffers(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Room for n angles (3, n) and their arctan2 arguments (2, 2, n), for :func:`euler_row`."""
+    return np.empty((3, n)), np.empty((2, 2, n))
+
+
+@small_kernel
+def euler_row(q, k, angles, ratios, out):  # pragma: no cover - compiled
+    """Write the arguments of quaternion row k of ``q`` into column ``out`` of :func:`euler_buffers`'s arrays.
+
+    sin(pitch) clipped to [−1, 1] into ``angles[0]``; the arctan2 numerators and
+    denominators of roll (before its negation) and yaw into ``ratios``.
+    """
+    w, x, y, z = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
+    s = -2 * (x * z - w * y)
+    if s < -1.0:
+        s = -1.0
+    elif s > 1.0:
+        s = 1.0
+    angles[0, out] = s
+    ratios[0, 0, out] = 2 * (y * z + w * x)
+    ratios[1, 0, out] = 1 - 2 * (x * x + y * y)
+    ratios[0, 1, out] = 2 * (x * y + w * z)
+    ratios[1, 1, out] = 1 - 2 * (y * y + z * z)
+
+
+def finish_euler(angles: np.ndarray, ratios: np.ndarray) -> None:
+    """Turn what :func:`euler_row` wrote into pitch, roll, yaw (the rows of ``angles``), in degrees."""
+    np.arcsin(angles[0], out=angles[0])
+    np.arctan2(ratios[0], ratios[1], out=angles[1:])
+    np.negative(angles[1], out=angles[1])  # roll
+    angles *= 180.0 / math.pi  # as np.degrees
+
+
+@kernel
+def _euler_arguments(q, angles, ratios):  # pragma: no cover - compiled
+    for k in range(q.shape[0]):
+        euler_row(q, k, angles, ratios, k)
 
 
 def body_up_from_quat(q: np.ndarray) -> np.ndarray:

@@ -209,8 +209,6 @@ class PhysicsWorld:
         self.qfrc = data.qfrc_applied.reshape(capacity, 6)
         self.geom_of_slot = np.arange(capacity) + model.ngeom - capacity
         self._saved = np.empty(mujoco.mj_stateSize(model, _STATE))
-        self._timestep = float(model.opt.timestep)
-        self._warnings = data.warning.number  # a view: MuJoCo's warning counters
         self._switches = broadphase.CollisionSwitches(
             model.geom_contype,
             model.geom_conaffinity,
@@ -276,35 +274,26 @@ class PhysicsWorld:
         accurate, and MuJoCo runs all substeps in one call.
         """
         model, data = self.model, self.data
+        params = self._params(substeps)
         culled = False
         if self.cull:
+            lo, hi, room = self._walls
             self.colliding = broadphase.update(
-                self._switches,
-                self.qpos,
-                self.qvel,
-                self.qfrc,
-                self.active,
-                *self._walls,
-                self._params(substeps),
-                self.threads,
+                self._switches, self.qpos, self.qvel, self.qfrc, self.active, lo, hi, room, params, self.threads
             )
             culled = self.colliding < self._active_count
         if culled:  # kept in case MuJoCo resets itself mid-step (below)
             mujoco.mj_getState(model, data, self._saved, _STATE)
-            warnings, expected = self._warnings.copy(), data.time
-            for _ in range(substeps):
-                expected += self._timestep  # as MuJoCo advances its clock
-        mujoco.mj_step(model, data, nstep=substeps)
-        if culled and (data.time != expected or not np.array_equal(self._warnings, warnings)):
-            # MuJoCo found the state unstable and reset it to the model's initial state in
-            # the middle of the step (its clock restarts, its warning counters change),
-            # where finkens switched off might touch something: the step again from where
-            # it began, everything switched on.
+        mujoco.mj_step(model, data, substeps)
+        if culled and data.time <= params[6]:
+            # MuJoCo may have found the state unstable and reset it to the model's initial
+            # state in the middle of the step (its clock restarts at 0, so it now reads at
+            # most one step's time; or this is the first step), where finkens switched off
+            # might touch something: the step again from where it began, everyone switched on.
             mujoco.mj_setState(model, data, self._saved, _STATE)
-            self._warnings[:] = warnings
             self._set_collisions(np.flatnonzero(self.active), True)
             self.colliding = self._active_count
-            mujoco.mj_step(model, data, nstep=substeps)
+            mujoco.mj_step(model, data, substeps)
 
     def _params(self, substeps: int) -> np.ndarray:
         """What :func:`finken.broadphase.update` needs to know about a step of ``substeps``."""
@@ -314,7 +303,15 @@ class PhysicsWorld:
             horizon = substeps * h
             gravity = float(self.model.opt.gravity[2])
             params = np.array(
-                [self.airframe.mass, gravity, self.airframe.collision_radius, horizon, horizon * (horizon + h) / 2, 0.0]
+                [
+                    self.airframe.mass,
+                    gravity,
+                    self.airframe.collision_radius,
+                    horizon,
+                    horizon * (horizon + h) / 2,
+                    0.0,  # the floor's height
+                    horizon * (1 + 1e-9),  # the longest a clock restarted within the step can read
+                ]
             )
             self._cull_params[substeps] = params
         return params

@@ -9,15 +9,18 @@ has one row per finken, in increasing id order (``sim.ids``).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from .airframe import Airframe, AttitudeController
+from .compiled import kernel
 from .errors import FinkenError
-from .frames import SENSOR_NAMES, euler_from_quat, quat_from_euler
+from .frames import SENSOR_NAMES, euler_buffers, euler_row, finish_euler, quat_from_euler
 from .physics import PhysicsWorld
 from .scene import Scene
 from .sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_NONE, HIT_WALL, ProximitySensors
@@ -30,6 +33,12 @@ HIT_NAMES = {HIT_NONE: None, HIT_FLOOR: "floor", HIT_WALL: "wall", HIT_FINKEN: "
 
 #: A controller is called once per control step before the airframe acts.
 Controller = Callable[["Simulation"], None]
+#: With ``threads=None``, worlds of at least this many finkens use both cores (below it the
+#: threads' start-up costs more than they save).
+PARALLEL_FROM = 2000
+#: The environment variable that sets the default number of threads (e.g. 1 for studies
+#: that run one simulation per core).
+THREADS_VARIABLE = "FINKEN_THREADS"
 
 
 @dataclass(frozen=True)
@@ -133,6 +142,7 @@ class Simulation:
         physics_dt: float = 0.005,
         airframe: Airframe | None = None,
         controller: Controller | None = None,
+        threads: int | None = None,
     ) -> None:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise FinkenError(f"seed = {seed!r} must be an integer")
@@ -154,10 +164,12 @@ class Simulation:
         self.attitude = AttitudeController(self.airframe)
         self.sensors = ProximitySensors(*self.scene.wall_boxes(), finken_radius=self.airframe.collision_radius)
         self._commands = np.zeros((0, 4))  # per slot: pitch, roll, yaw, throttle
-        self._ids = np.zeros(0, dtype=np.int64)
+        self._ids = _frozen(np.zeros(0, dtype=np.int64))  # replaced, never changed: State and Readings share it
         self._slots = np.zeros(0, dtype=np.int64)
         self._next_id = 0
-        self._cache: dict[str, Any] = {}  # state and readings of the current step
+        self._state: State | None = None  # of the current step, computed when first asked for
+        self._readings: Readings | None = None
+        self.threads = threads
         if self.scene.finkens:  # one call: one pool of the right size, ids 0, 1, … in scene order
             self.add_finkens([p.position for p in self.scene.finkens], [p.yaw for p in self.scene.finkens])
 
@@ -165,6 +177,32 @@ class Simulation:
     @property
     def finken_count(self) -> int:
         return len(self._ids)
+
+    @property
+    def threads(self) -> int:
+        """Threads for the sensors and the collision filter (1: one core, what studies running one per core want).
+
+        Set it to a number, or to None for the default: ``$FINKEN_THREADS`` if set, else
+        both cores from :data:`PARALLEL_FROM` finkens on. The results are the same bit
+        for bit whatever it is.
+        """
+        if self._threads is not None:
+            return self._threads
+        return min(2, os.cpu_count() or 1, numba.config.NUMBA_NUM_THREADS) if self.finken_count >= PARALLEL_FROM else 1
+
+    @threads.setter
+    def threads(self, threads: int | None) -> None:
+        if threads is None and os.environ.get(THREADS_VARIABLE):
+            threads = os.environ[THREADS_VARIABLE]
+            try:
+                threads = int(threads)
+            except ValueError:
+                raise FinkenError(f"{THREADS_VARIABLE} = {threads!r} must be a whole number ≥ 1") from None
+        if threads is not None:
+            if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+                raise FinkenError(f"threads = {threads!r} must be a whole number ≥ 1 (or None)")
+            threads = min(int(threads), numba.config.NUMBA_NUM_THREADS)
+        self._threads = threads
 
     @property
     def ids(self) -> np.ndarray:
@@ -197,9 +235,9 @@ class Simulation:
         self._commands[slots, 2] = yaws
         ids = np.arange(self._next_id, self._next_id + count)
         self._next_id += count
-        self._ids = np.concatenate([self._ids, ids])
+        self._ids = _frozen(np.concatenate([self._ids, ids]))
         self._slots = np.concatenate([self._slots, slots])
-        self._cache.clear()
+        self._forget()
         return ids
 
     def remove_finken(self, finken_id: int) -> None:
@@ -208,9 +246,9 @@ class Simulation:
         self.world.park(np.array([slot]))
         self.attitude.reset(slot)
         self._commands[slot] = 0.0
-        self._ids = np.delete(self._ids, row)
+        self._ids = _frozen(np.delete(self._ids, row))
         self._slots = np.delete(self._slots, row)
-        self._cache.clear()
+        self._forget()
 
     def name_of(self, finken_id: int) -> str:
         """The original scene's name: SimFinken, then SimFinken#0, SimFinken#1, …"""
@@ -305,6 +343,25 @@ class Simulation:
         if commands:
             raise FinkenError(f"unknown command {next(iter(commands))!r}; expected pitch, roll, yaw, throttle")
 
+    def set_command_rows(self, commands: Any) -> None:
+        """Set all four commands of every finken at once, as a behaviour does each step.
+
+        ``commands`` is (n, 4) in row order: pitch, roll, yaw (degrees), throttle
+        (percent, 0–100); a NaN leaves that command as it is. One compiled pass checks
+        and writes them (:meth:`set_commands` takes one array per command).
+        """
+        commands = np.asarray(commands, dtype=float)
+        if commands.shape != (self.finken_count, 4):
+            raise FinkenError(f"commands have shape {commands.shape}; expected ({self.finken_count}, 4)")
+        problem = _write_commands(self._commands, self._slots, commands)
+        if problem:
+            column = problem - 1
+            name = ("pitch", "roll", "yaw", "throttle")[column]
+            if column < 3:
+                raise FinkenError(f"{name} commands must be finite")
+            values = commands[:, 3][~np.isnan(commands[:, 3])]
+            raise FinkenError(f"throttle must be within 0–100 %, got {values.min()}–{values.max()}")
+
     @property
     def commands(self) -> np.ndarray:
         """(n, 4): pitch, roll, yaw (degrees), throttle (percent)."""
@@ -313,40 +370,58 @@ class Simulation:
     # -------------------------------------------------------------------- loop
     def step(self, n: int = 1) -> None:
         """Advance ``n`` control steps."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        if (n.__class__ is not int and (isinstance(n, bool) or not isinstance(n, (int, np.integer)))) or n < 0:
             raise FinkenError(f"step count n = {n!r} must be a non-negative integer")
-        world = self.world
+        world, attitude, substeps = self.world, self.attitude, self.substeps
+        threads = self.threads
+        world.threads = threads
+        if threads > 1:
+            numba.set_num_threads(threads)
         for _ in range(int(n)):
             if self.controller is not None:
                 self.controller(self)
-            self.attitude.apply(world.qpos, world.qvel, self._commands, world.active, world.qfrc)
-            world.step(self.substeps)
+            attitude.apply(world.qpos, world.qvel, self._commands, world.active, world.qfrc)
+            world.step(substeps)
             self.steps += 1
-            self._cache.clear()
+            self._state = self._readings = None
 
     def sense(self) -> Readings:
         """Sensor readings for the current physics state (computed once per step)."""
-        if "readings" not in self._cache:
-            slots = self._slots
-            raw = self.sensors.sense(self.world.qpos[slots, :3], quaternions=self.world.qpos[slots, 3:])
-            finken = raw.kind == HIT_FINKEN
-            hit_id = np.where(finken, self._ids[np.where(finken, raw.index, 0)], raw.index)
-            hit_id = np.where(raw.kind == HIT_NONE, -1, hit_id)
-            self._cache["readings"] = Readings(self._ids.copy(), raw.distance, raw.kind, hit_id)
-        return self._cache["readings"]
+        readings = self._readings
+        if readings is None:
+            threads = self.threads
+            if threads > 1:
+                numba.set_num_threads(threads)
+            distance, kind, hit_id = self.sensors.sense_rows(self.world.qpos, self._slots, self._ids, threads)
+            readings = self._readings = _build(Readings, ids=self._ids, distances=distance, kind=kind, hit_id=hit_id)
+        return readings
 
     @property
     def state(self) -> State:
         """Physics state of all finkens now (computed once per step)."""
-        if "state" not in self._cache:
-            slots = self._slots
-            qpos = self.world.qpos[slots]
-            qvel = self.world.qvel[slots]
-            pitch, roll, yaw = euler_from_quat(qpos[:, 3:])
-            self._cache["state"] = State(
-                self._ids.copy(), qpos[:, :3], qvel[:, :3], qvel[:, 3:], qpos[:, 3:], pitch, roll, yaw
+        state = self._state
+        if state is None:
+            n = len(self._slots)
+            qpos, qvel = np.empty((n, 7)), np.empty((n, 6))
+            angles, ratios = euler_buffers(n)
+            _gather_rows(self.world.qpos, self.world.qvel, self._slots, qpos, qvel, angles, ratios)
+            finish_euler(angles, ratios)
+            state = self._state = _build(
+                State,
+                ids=self._ids,
+                positions=qpos[:, :3],
+                velocities=qvel[:, :3],
+                angular_velocities=qvel[:, 3:],
+                quaternions=qpos[:, 3:],
+                pitch=angles[0],
+                roll=angles[1],
+                yaw=angles[2],
             )
-        return self._cache["state"]
+        return state
+
+    def _forget(self) -> None:
+        """The finkens changed: the state and readings of this step must be computed again."""
+        self._state = self._readings = None
 
     def contacts(self) -> np.ndarray:
         """Current contacts involving finkens as (k, 2) ids; −1 stands for floor or wall."""
@@ -354,3 +429,46 @@ class Simulation:
         id_of_slot = np.full(self.world.capacity + 1, -1, dtype=np.int64)
         id_of_slot[self._slots] = self._ids
         return id_of_slot[pairs]
+
+
+def _frozen(ids: np.ndarray) -> np.ndarray:
+    ids.flags.writeable = False
+    return ids
+
+
+def _build(cls, **fields):
+    """A frozen dataclass of ours, without the field-by-field ``__init__`` (measurably slow in the step)."""
+    instance = object.__new__(cls)
+    instance.__dict__.update(fields)
+    return instance
+
+
+@kernel
+def _gather_rows(qpos, qvel, slots, qpos_out, qvel_out, angles, ratios):  # pragma: no cover - compiled
+    """Rows ``slots`` of MuJoCo's free-joint qpos (·, 7) and qvel (·, 6), copied out, and the Euler arguments."""
+    for k in range(slots.shape[0]):
+        s = slots[k]
+        for j in range(7):
+            qpos_out[k, j] = qpos[s, j]
+        for j in range(6):
+            qvel_out[k, j] = qvel[s, j]
+        euler_row(qpos_out[:, 3:], k, angles, ratios, k)
+
+
+@kernel
+def _write_commands(table, slots, commands):  # pragma: no cover - compiled
+    """Check, then write ``commands`` (n, 4) into rows ``slots`` of ``table``; NaN keeps an entry.
+
+    Returns 0, or 1 + the first bad column (±inf, or a throttle outside 0–100) and writes nothing.
+    """
+    for k in range(commands.shape[0]):
+        for j in range(4):
+            value = commands[k, j]
+            if np.isinf(value) or (j == 3 and (value < 0.0 or value > 100.0)):
+                return j + 1
+    for k in range(commands.shape[0]):
+        for j in range(4):
+            value = commands[k, j]
+            if not np.isnan(value):
+                table[slots[k], j] = value
+    return 0

@@ -47,18 +47,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
+from ..compiled import kernel, parallel_kernel, small_kernel
 from ..frames import SENSOR_AXES_BODY, SENSOR_NAMES
 from .geometry import (
     cone_box,
     cone_halfspace,
     cone_sphere,
-    kernel,
     ray_box,
     ray_halfspace,
     ray_sphere,
-    small_kernel,
 )
 
 __all__ = ["HIT_FINKEN", "HIT_FLOOR", "HIT_NONE", "HIT_WALL", "ProximitySensors", "RawReadings"]
@@ -128,6 +128,17 @@ class ProximitySensors:
         self._sin_half = math.sqrt(max(0.0, 1.0 - self.cos_half * self.cos_half))  # as the kernels do
         self.side_range = float(side_range)
         self.bottom_range = float(bottom_range)
+        self._params = np.array(
+            [
+                self.finken_radius,
+                self.floor_height,
+                self.cos_half,
+                self._sin_half,
+                self.side_range,
+                self.bottom_range,
+                _ALL_PAIRS_BELOW,
+            ]
+        )
 
     # ------------------------------------------------------------------ public
 
@@ -173,6 +184,25 @@ class ProximitySensors:
         )
         return RawReadings(distance=distance, kind=kind, index=index)
 
+    def sense_rows(
+        self, qpos: np.ndarray, rows: np.ndarray, ids: np.ndarray, threads: int = 1
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Read the sensors of the finkens in rows ``rows`` of MuJoCo's free-joint ``qpos`` (capacity, 7).
+
+        One compiled call straight from the physics state (no copies in Python), with
+        what each sensor hit as an id: ``ids[row]`` for another finken (``ids`` one per
+        entry of ``rows``), the wall's index, or −1. Returns distance (n, 5) (NaN:
+        nothing), kind (n, 5) int8 and hit id (n, 5) int64, equal to :meth:`sense`'s.
+        ``threads`` > 1 reads chunks of finkens on numba's threads (the same numbers).
+        """
+        n = len(rows)
+        distance = np.empty((n, _N_SENSORS))
+        kind = np.empty((n, _N_SENSORS), np.int8)
+        hit_id = np.empty((n, _N_SENSORS), np.int64)
+        sense = _sense_qpos_parallel if threads > 1 else _sense_qpos
+        sense(qpos, rows, ids, _AXES_BODY, self.walls_lo, self.walls_hi, self._params, distance, kind, hit_id)
+        return distance, kind, hit_id
+
 
 # ---------------------------------------------------------------- compiled core
 #
@@ -184,9 +214,9 @@ class ProximitySensors:
 
 
 @kernel
-def _sensor_axes(orientation, axes_body, out):  # pragma: no cover - compiled
-    """World axes of every sensor of every finken, out (n, 5, 3), from (n, 4) or (n, 9)."""
-    for f in range(orientation.shape[0]):
+def _sensor_axes(orientation, axes_body, out, first, stop):  # pragma: no cover - compiled
+    """World axes of every sensor of finkens first … stop − 1, out (n, 5, 3), from (n, 4) or (n, 9)."""
+    for f in range(first, stop):
         o = orientation[f]
         if orientation.shape[1] == 4:  # quaternion (w, x, y, z), as frames.rotation_from_quat
             w, x, y, z = o[0], o[1], o[2], o[3]
@@ -222,10 +252,23 @@ def _better(t, reach, code, which, held, held_code, held_which):  # pragma: no c
 
 @kernel
 def _sense_floor_and_walls(
-    p, axes, walls_lo, walls_hi, floor_height, cos_half, sin_half, side_range, bottom_range, distance, kind, index
+    p,
+    axes,
+    walls_lo,
+    walls_hi,
+    floor_height,
+    cos_half,
+    sin_half,
+    side_range,
+    bottom_range,
+    distance,
+    kind,
+    index,
+    first,
+    stop,
 ):  # pragma: no cover - compiled
-    """Every finken's readings of the floor, then of the walls (in increasing wall index)."""
-    for i in range(p.shape[0]):
+    """The readings of finkens first … stop − 1 of the floor, then of the walls (in increasing wall index)."""
+    for i in range(first, stop):
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
         h = pz - floor_height
         for s in range(_SIDES + 1):
@@ -393,9 +436,9 @@ def _find_column(cx, cy, slot_column, column_x, column_y):  # pragma: no cover -
 
 @kernel
 def _sense_finkens(
-    p, axes, grid, size, radius, cos_half, sin_half, side_range, bottom_range, distance, kind, index
+    p, axes, grid, size, radius, cos_half, sin_half, side_range, bottom_range, distance, kind, index, first, stop
 ):  # pragma: no cover - compiled
-    """Every finken's readings of the other finkens' spheres (after floor and walls).
+    """The readings of finkens first … stop − 1 of the other finkens' spheres (after floor and walls).
 
     Per finken two box queries of the grid: the neighbours within side range + radius,
     for the cones and the ray; then, if the ray still reaches beyond the side range,
@@ -406,7 +449,7 @@ def _sense_finkens(
     """
     slot_column, column_x, column_y, start, order, heights = grid
     reach = side_range + radius + _PAD  # a sphere farther away is out of every cone's range
-    for i in range(p.shape[0]):
+    for i in range(first, stop):
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
         for query in range(2):
             cones = query == 0
@@ -482,21 +525,116 @@ def _sense_swarm(
 ):  # pragma: no cover - compiled
     """distance (n, 5) NaN = none, kind (n, 5) int8, index (n, 5) int64 for every finken."""
     n = p.shape[0]
-    axes = np.empty((n, _SIDES + 1, 3))
-    _sensor_axes(orientation, axes_body, axes)
     distance = np.empty((n, _SIDES + 1))
     kind = np.empty((n, _SIDES + 1), np.int8)
     index = np.empty((n, _SIDES + 1), np.int64)
-    _sense_floor_and_walls(
-        p, axes, walls_lo, walls_hi, floor_height, cos_half, sin_half, side_range, bottom_range, distance, kind, index
-    )
-    # Small swarms: one column holding everyone, i.e. all pairs.
-    size = max(side_range + radius, 1e-3) if n >= all_pairs_below else math.inf
-    _sense_finkens(
-        p, axes, _build_grid(p, size), size, radius, cos_half, sin_half, side_range, bottom_range, distance, kind, index
-    )
+    params = np.array([radius, floor_height, cos_half, sin_half, side_range, bottom_range, all_pairs_below])
+    axes, grid, size = _setup(p, orientation, axes_body, params)
+    _sense_rows(p, axes, grid, size, walls_lo, walls_hi, params, distance, kind, index, 0, n)
     for i in range(n):
         for s in range(_SIDES + 1):
             if distance[i, s] == math.inf:
                 distance[i, s] = math.nan
     return distance, kind, index
+
+
+@kernel
+def _setup(p, orientation, axes_body, params):  # pragma: no cover - compiled
+    """The sensors' world axes (n, 5, 3) and the neighbour grid (one column below ``all_pairs_below``)."""
+    n = p.shape[0]
+    axes = np.empty((n, _SIDES + 1, 3))
+    _sensor_axes(orientation, axes_body, axes, 0, n)
+    radius, side_range, all_pairs_below = params[0], params[4], params[6]
+    size = max(side_range + radius, 1e-3) if n >= all_pairs_below else math.inf
+    return axes, _build_grid(p, size), size
+
+
+@kernel
+def _sense_rows(
+    p, axes, grid, size, walls_lo, walls_hi, params, distance, kind, index, first, stop
+):  # pragma: no cover
+    """All readings of finkens first … stop − 1 (inf where nothing is seen)."""
+    radius, floor_height, cos_half, sin_half, side_range, bottom_range = (
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+    )
+    _sense_floor_and_walls(
+        p,
+        axes,
+        walls_lo,
+        walls_hi,
+        floor_height,
+        cos_half,
+        sin_half,
+        side_range,
+        bottom_range,
+        distance,
+        kind,
+        index,
+        first,
+        stop,
+    )
+    _sense_finkens(
+        p, axes, grid, size, radius, cos_half, sin_half, side_range, bottom_range, distance, kind, index, first, stop
+    )
+
+
+@small_kernel
+def _gather(qpos, rows):  # pragma: no cover - compiled
+    """Positions (n, 3) and quaternions (n, 4) of MuJoCo's free-joint rows ``rows``."""
+    n = rows.shape[0]
+    p = np.empty((n, 3))
+    q = np.empty((n, 4))
+    for f in range(n):
+        r = rows[f]
+        for k in range(3):
+            p[f, k] = qpos[r, k]
+        for k in range(4):
+            q[f, k] = qpos[r, 3 + k]
+    return p, q
+
+
+@small_kernel
+def _finish(distance, kind, index, ids, hit_id, first, stop):  # pragma: no cover - compiled
+    """NaN for nothing seen; what was hit as a finken's id, a wall's index or −1."""
+    for i in range(first, stop):
+        for s in range(_SIDES + 1):
+            if distance[i, s] == math.inf:
+                distance[i, s] = math.nan
+            if kind[i, s] == HIT_FINKEN:
+                hit_id[i, s] = ids[index[i, s]]
+            elif kind[i, s] == HIT_NONE:
+                hit_id[i, s] = -1
+            else:
+                hit_id[i, s] = index[i, s]
+
+
+@kernel
+def _sense_qpos(qpos, rows, ids, axes_body, walls_lo, walls_hi, params, distance, kind, hit_id):  # pragma: no cover
+    """:meth:`ProximitySensors.sense_rows` on one thread."""
+    p, q = _gather(qpos, rows)
+    n = p.shape[0]
+    axes, grid, size = _setup(p, q, axes_body, params)
+    index = np.empty((n, _SIDES + 1), np.int64)
+    _sense_rows(p, axes, grid, size, walls_lo, walls_hi, params, distance, kind, index, 0, n)
+    _finish(distance, kind, index, ids, hit_id, 0, n)
+
+
+@parallel_kernel
+def _sense_qpos_parallel(
+    qpos, rows, ids, axes_body, walls_lo, walls_hi, params, distance, kind, hit_id
+):  # pragma: no cover
+    """:meth:`ProximitySensors.sense_rows` on numba's threads: chunks of finkens, each row as on one thread."""
+    p, q = _gather(qpos, rows)
+    n = p.shape[0]
+    axes, grid, size = _setup(p, q, axes_body, params)
+    index = np.empty((n, _SIDES + 1), np.int64)
+    chunks = min(n, 64)
+    for c in numba.prange(chunks):
+        first, stop = c * n // chunks, (c + 1) * n // chunks
+        _sense_rows(p, axes, grid, size, walls_lo, walls_hi, params, distance, kind, index, first, stop)
+        _finish(distance, kind, index, ids, hit_id, first, stop)
