@@ -21,12 +21,15 @@ wall (a wall's face or its top).
 from __future__ import annotations
 
 import csv
+import math
 from dataclasses import dataclass
 from os import PathLike
 from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from .compiled import kernel, numpy_sum, small_kernel
 
 __all__ = [
     "COLUMNS",
@@ -167,6 +170,10 @@ class ContactEvents:
     touching: np.ndarray  # ids of the finkens in any contact now
 
 
+_NO_EVENTS = ContactEvents(0, 0, 0, np.zeros(0, dtype=np.int64))
+_NO_EVENTS.touching.flags.writeable = False
+
+
 class ContactTracker:
     """New contacts, step by step: the rule every count of collisions in finken uses.
 
@@ -185,6 +192,8 @@ class ContactTracker:
 
     def update(self, contacts: Any, ids: Any, positions: Any) -> ContactEvents:
         """The events of one step from ``Simulation.contacts()`` and the finkens' rows."""
+        if len(contacts) == 0 and not (len(self._pairs) or len(self._walls) or len(self._floors)):
+            return _NO_EVENTS  # nothing touches, as before: most steps of most swarms
         pairs = finken_pairs(contacts)
         keys = (pairs[:, 0] << 32) | pairs[:, 1]
         floors, walls = surface_contacts(contacts, ids, positions, self.radius)
@@ -212,21 +221,22 @@ class MetricLog:
 
     def __init__(self, capacity: int = 1024) -> None:
         self._capacity = max(int(capacity), 1)
-        self._data: dict[str, np.ndarray] = {}
+        self._names: tuple[str, ...] = ()
+        self._keys = {}.keys()
+        self._table = np.zeros((0, 0))  # one row per step, one column per name
         self._integers: set[str] = set()
         self._size = 0
 
     def append(self, row: dict[str, float]) -> None:
-        if not self._data:
-            self._data = {name: np.zeros(self._capacity) for name in row}
+        if not self._names:
+            self._names, self._keys = tuple(row), row.keys()
+            self._table = np.zeros((self._capacity, len(row)))
             self._integers = {name for name, value in row.items() if isinstance(value, (bool, int, np.integer))}
-        elif row.keys() != self._data.keys():
-            raise ValueError(f"a metric row has the keys {list(row)}, the log {list(self._data)}")
-        if self._size == len(next(iter(self._data.values()))):
-            for name, values in self._data.items():
-                self._data[name] = np.concatenate([values, np.zeros(len(values))])
-        for name, value in row.items():
-            self._data[name][self._size] = value
+        elif row.keys() != self._keys:
+            raise ValueError(f"a metric row has the keys {list(row)}, the log {list(self._names)}")
+        if self._size == len(self._table):
+            self._table = np.concatenate([self._table, np.zeros_like(self._table)])
+        self._table[self._size] = [row[name] for name in self._names]
         self._size += 1
 
     def __len__(self) -> int:
@@ -234,22 +244,22 @@ class MetricLog:
 
     @property
     def names(self) -> tuple[str, ...]:
-        return tuple(self._data)
+        return self._names
 
     def __contains__(self, name: str) -> bool:
-        return name in self._data
+        return name in self._names
 
     def __getitem__(self, name: str) -> np.ndarray:
         """One column (a read-only view), e.g. ``log["sse"]``."""
-        if name not in self._data:
-            raise KeyError(f"no column {name!r}; columns: {', '.join(self._data)}")
-        view = self._data[name][: self._size]
+        if name not in self._names:
+            raise KeyError(f"no column {name!r}; columns: {', '.join(self._names)}")
+        view = self._table[: self._size, self._names.index(name)]
         view.flags.writeable = False
         return view
 
     def columns(self) -> dict[str, np.ndarray]:
         """All columns as a dict of arrays (copies), in order."""
-        return {name: self[name].copy() for name in self._data}
+        return {name: self[name].copy() for name in self._names}
 
     def to_csv(self, path: str | PathLike[str]) -> None:
         """Write a header row (the column names) and one row per step."""
@@ -298,12 +308,15 @@ def swarm_row(
     """One step of the swarm scene's metrics (:data:`COLUMNS`) from plain data.
 
     Height errors are ``|z − target|``; nearest-neighbour distances are centre to
-    centre (``inf`` while a finken is alone, NaN with no finkens).
+    centre (``inf`` while a finken is alone, NaN with no finkens). One compiled pass
+    forms the means, extremes and ``aggregated`` as the numpy functions above do, bit
+    for bit; the nearest neighbours are found once.
     """
-    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     n = len(positions)
-    height = np.abs(height_errors(positions, target_height))
-    nn = nearest_neighbour_distances(positions)
+    numbers = np.empty(5)  # height error mean, max; nearest neighbour mean, min; aggregated
+    nearest = nearest_neighbour_distances(positions) if n >= _ALL_PAIRS_BELOW else np.empty(n)
+    _swarm_numbers(positions, nearest, n >= _ALL_PAIRS_BELOW, float(target_height), sensor_range + radius, numbers)
     return {
         "time_s": float(time),
         "finkens": n,
@@ -312,12 +325,57 @@ def swarm_row(
         "new_finken_finken_contacts": events.new_finken_finken,
         "new_finken_wall_contacts": events.new_finken_wall,
         "new_finken_floor_contacts": events.new_finken_floor,
-        "height_error_mean_m": float(height.mean()) if n else np.nan,
-        "height_error_max_m": float(height.max()) if n else np.nan,
-        "nn_distance_mean_m": float(nn.mean()) if n else np.nan,
-        "nn_distance_min_m": float(nn.min()) if n else np.nan,
-        "aggregated": int(aggregated(positions, sensor_range, radius)),
+        "height_error_mean_m": float(numbers[0]),
+        "height_error_max_m": float(numbers[1]),
+        "nn_distance_mean_m": float(numbers[2]),
+        "nn_distance_min_m": float(numbers[3]),
+        "aggregated": int(numbers[4]),
     }
+
+
+@small_kernel
+def _nan_max(a, n, sign):  # pragma: no cover - compiled
+    """max (sign 1) or min (sign −1) of a[:n] as np.max/np.min: NaN if any is NaN."""
+    best = a[0]
+    for k in range(n):
+        if np.isnan(a[k]):
+            return np.nan
+        if sign * a[k] > sign * best:
+            best = a[k]
+    return best
+
+
+@kernel
+def _swarm_numbers(p, nearest, known, target, reach, out):  # pragma: no cover - compiled
+    """What :func:`swarm_row` reports from positions (and the nearest neighbours, if ``known``)."""
+    n = p.shape[0]
+    if n == 0:
+        out[:4] = np.nan
+        out[4] = 0.0
+        return
+    height = np.empty(n)
+    for k in range(n):
+        height[k] = abs(p[k, 2] - target)
+    if not known:  # all pairs, as nearest_neighbour_distances below _ALL_PAIRS_BELOW
+        for i in range(n):
+            best = np.inf
+            for j in range(n):
+                if j != i:
+                    d0, d1, d2 = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1], p[i, 2] - p[j, 2]
+                    d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                    if np.isnan(d):
+                        best = np.nan
+                        break
+                    best = min(best, d)
+            nearest[i] = best
+    out[0] = numpy_sum(height, n) / n
+    out[1] = _nan_max(height, n, 1.0)
+    out[2] = numpy_sum(nearest, n) / n
+    out[3] = _nan_max(nearest, n, -1.0)
+    aggregated = n >= 2
+    for k in range(n):
+        aggregated = aggregated and nearest[k] <= reach
+    out[4] = 1.0 if aggregated else 0.0
 
 
 def swarm_summary(log: MetricLog, take_off: float = 2.0, settle: float = 10.0, tail: float = 10.0) -> dict[str, Any]:

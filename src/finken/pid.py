@@ -14,13 +14,15 @@ are the scalar reference's, in the same order, so the numbers are bit-identical.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from .compiled import kernel, small_kernel
 from .parameters import Slider, leaf
 
-__all__ = ["PIDArray", "PIDGains", "pid_update"]
+__all__ = ["PIDArray", "PIDGains", "pid_step", "pid_update"]
 
 
 @dataclass(frozen=True)
@@ -35,15 +37,39 @@ class PIDGains:
 def pid_update(error, integral, previous_error, p, i, d, dt: float):
     """One step of the spec's PID on arrays: (output, new integral, new previous error).
 
-    A NaN error resets its entry (integral and previous error 0) and gives 0.
+    The arguments broadcast against each other (e.g. errors (n, 3) and gains (3,)). A
+    NaN error resets its entry (integral and previous error 0) and gives 0.
     """
-    error = np.asarray(error, dtype=np.float64)
-    missing = np.isnan(error)
-    e = np.where(missing, 0.0, error)
-    integral = integral + e * dt
-    derivative = np.where(previous_error == 0, 0.0, (e - previous_error) / dt)
-    output = p * e + i * integral + d * derivative
-    return np.where(missing, 0.0, output), np.where(missing, 0.0, integral), np.where(missing, 0.0, e)
+    arrays = np.broadcast_arrays(
+        np.asarray(error, dtype=np.float64), integral, previous_error, np.asarray(p), np.asarray(i), np.asarray(d)
+    )
+    shape = arrays[0].shape
+    flat = [np.array(a, dtype=np.float64).reshape(-1) for a in arrays]  # copies: broadcast views are read-only
+    output, new_integral, new_previous = (np.empty(len(flat[0])) for _ in range(3))
+    _pid_rows(*flat, float(dt), output, new_integral, new_previous)
+    return output.reshape(shape), new_integral.reshape(shape), new_previous.reshape(shape)
+
+
+@small_kernel
+def pid_step(error, integral, previous_error, p, i, d, dt):  # pragma: no cover - compiled
+    """The spec's PID for one entry: (output, new integral, new previous error); compiled code calls it.
+
+    ``error·dt`` joins the integral; no derivative while the previous error is exactly
+    0; a NaN error resets the entry and gives 0.
+    """
+    if math.isnan(error):
+        return 0.0, 0.0, 0.0
+    integral = integral + error * dt
+    derivative = 0.0 if previous_error == 0 else (error - previous_error) / dt
+    return p * error + i * integral + d * derivative, integral, error
+
+
+@kernel
+def _pid_rows(error, integral, previous_error, p, i, d, dt, output, new_integral, new_previous):  # pragma: no cover
+    for k in range(error.shape[0]):
+        output[k], new_integral[k], new_previous[k] = pid_step(
+            error[k], integral[k], previous_error[k], p[k], i[k], d[k], dt
+        )
 
 
 class PIDArray:

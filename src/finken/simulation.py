@@ -20,7 +20,7 @@ import numpy as np
 from .airframe import Airframe, AttitudeController
 from .compiled import kernel
 from .errors import FinkenError
-from .frames import SENSOR_NAMES, euler_buffers, euler_row, finish_euler, quat_from_euler
+from .frames import SENSOR_NAMES, euler_row, finish_euler, quat_from_euler
 from .physics import PhysicsWorld
 from .scene import Scene
 from .sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_NONE, HIT_WALL, ProximitySensors
@@ -402,17 +402,18 @@ class Simulation:
         state = self._state
         if state is None:
             n = len(self._slots)
-            qpos, qvel = np.empty((n, 7)), np.empty((n, 6))
-            angles, ratios = euler_buffers(n)
-            _gather_rows(self.world.qpos, self.world.qvel, self._slots, qpos, qvel, angles, ratios)
+            rows = np.empty((n, 13))  # qpos (7), then qvel (6), of each finken
+            euler = np.empty((7, n))  # the angles (3), then their arctan2 arguments (2 × 2)
+            angles, ratios = euler[:3], euler[3:].reshape(2, 2, n)
+            _gather_rows(self.world.qpos, self.world.qvel, self._slots, rows, angles, ratios)
             finish_euler(angles, ratios)
             state = self._state = _build(
                 State,
                 ids=self._ids,
-                positions=qpos[:, :3],
-                velocities=qvel[:, :3],
-                angular_velocities=qvel[:, 3:],
-                quaternions=qpos[:, 3:],
+                positions=rows[:, :3],
+                velocities=rows[:, 7:10],
+                angular_velocities=rows[:, 10:],
+                quaternions=rows[:, 3:7],
                 pitch=angles[0],
                 roll=angles[1],
                 yaw=angles[2],
@@ -426,6 +427,8 @@ class Simulation:
     def contacts(self) -> np.ndarray:
         """Current contacts involving finkens as (k, 2) ids; −1 stands for floor or wall."""
         pairs = self.world.contact_pairs()
+        if len(pairs) == 0:
+            return pairs
         id_of_slot = np.full(self.world.capacity + 1, -1, dtype=np.int64)
         id_of_slot[self._slots] = self._ids
         return id_of_slot[pairs]
@@ -444,15 +447,15 @@ def _build(cls, **fields):
 
 
 @kernel
-def _gather_rows(qpos, qvel, slots, qpos_out, qvel_out, angles, ratios):  # pragma: no cover - compiled
-    """Rows ``slots`` of MuJoCo's free-joint qpos (·, 7) and qvel (·, 6), copied out, and the Euler arguments."""
+def _gather_rows(qpos, qvel, slots, rows, angles, ratios):  # pragma: no cover - compiled
+    """Rows ``slots`` of MuJoCo's qpos (·, 7) and qvel (·, 6) side by side in ``rows``, and the Euler arguments."""
     for k in range(slots.shape[0]):
         s = slots[k]
         for j in range(7):
-            qpos_out[k, j] = qpos[s, j]
+            rows[k, j] = qpos[s, j]
         for j in range(6):
-            qvel_out[k, j] = qvel[s, j]
-        euler_row(qpos_out[:, 3:], k, angles, ratios, k)
+            rows[k, 7 + j] = qvel[s, j]
+        euler_row(rows[:, 3:7], k, angles, ratios, k)
 
 
 @kernel

@@ -40,7 +40,7 @@ from ..plots import plot_sse
 from ..scenario import SETTLING, STABLE, TURNING, Scenario, Series, View
 from ..scene import Scene
 from ..simulation import Simulation
-from ..swarm.behaviour import SwarmArrays, SwarmBehaviour, detect, mse, sse
+from ..swarm.behaviour import SwarmArrays, SwarmBehaviour, config_numbers, detect_with_sse
 from ..swarm.config import SwarmConfig
 from ..swarm.functions import desired_distance
 
@@ -149,16 +149,18 @@ class SwarmScenario(Scenario):
     # ---------------------------------------------------------------- metrics
     def metrics(self, episode) -> dict[str, float]:
         p, acted, sim = self.parameters, episode.acted, episode.sim
-        self._memory = self._memory.follow(acted.state.ids)
-        self._found = detect(acted.state.orientation, acted.readings.distances, self._memory, p)
-        self._height_error = p.height.value - acted.readings.distances[:, 4]
-        side = self._memory.detected[:, :4]
+        state, distances = acted.state, acted.readings.distances
+        self._memory = self._memory.follow(state.ids)
+        self._found, sse_value, mse_value = detect_with_sse(
+            state.pitch, state.roll, distances, self._memory, config_numbers(p)
+        )
+        self._bottom = distances[:, 4]
         return swarm_row(
             sim.time,
             sim.state.positions,
             episode.events,
-            sse(side, p),
-            mse(side, p),
+            sse_value,
+            mse_value,
             p.height.value,
             sim.sensors.side_range,
             sim.airframe.collision_radius,
@@ -175,8 +177,9 @@ class SwarmScenario(Scenario):
         found = self._found
         if found is None or not np.array_equal(self._memory.ids, sim.ids):
             return states  # finkens added since the last step: not watched yet
+        height = self.parameters.height
         with np.errstate(invalid="ignore"):
-            stable = np.abs(self._height_error) < self.parameters.height.stability_range
+            stable = np.abs(height.value - self._bottom) < height.stability_range
         states[stable & ~found.turning] = STABLE
         states[found.turning] = TURNING
         return states

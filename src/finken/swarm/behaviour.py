@@ -15,11 +15,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from ..compiled import kernel, numpy_sum, small_kernel
 from ..frames import SENSOR_NAMES
-from ..pid import pid_update
+from ..pid import pid_step
 from .config import SwarmConfig, prepare_config
 from .functions import CONE_HALF_ANGLE, DEGREE, RADIAN, desired_distance
 
@@ -52,7 +52,7 @@ class SwarmArrays:
     def empty(cls, ids: np.ndarray) -> SwarmArrays:
         n = len(ids)
         return cls(
-            ids=ids.copy(),
+            ids=ids if not ids.flags.writeable else ids.copy(),  # a read-only one is the simulation's, kept
             step=np.zeros(n, dtype=np.int64),
             wall_counters=np.zeros((n, 4), dtype=np.int64),
             detected=np.full((n, 5), np.nan),
@@ -63,7 +63,7 @@ class SwarmArrays:
 
     def follow(self, ids: np.ndarray) -> SwarmArrays:
         """The same memory for a new set of finkens: kept rows copied, new rows fresh."""
-        if np.array_equal(ids, self.ids):
+        if ids is self.ids or np.array_equal(ids, self.ids):
             return self
         fresh = SwarmArrays.empty(ids)
         rows = np.searchsorted(self.ids, ids)
@@ -106,28 +106,65 @@ def detect(orientation: np.ndarray, distances: np.ndarray, memory: SwarmArrays, 
     get_errors does for these steps: the wall counters, the kept distances
     (``detected``) and the step count, for the finkens with a bottom reading. Used by
     the behaviour and, to watch any controller, by the swarm scenario's metrics.
+    ``orientation`` is (n, 3) pitch, roll, yaw in degrees (only pitch and roll are read).
     """
-    fd, wd, rp = config.floor_detection, config.wall_detection, config.random_position
-    orientation = np.ascontiguousarray(orientation, dtype=np.float64)
+    orientation = np.asarray(orientation, dtype=np.float64)
+    return detect_rows(orientation[:, 0], orientation[:, 1], distances, memory, config_numbers(config))
+
+
+def detect_rows(pitch, roll, distances, memory: SwarmArrays, numbers: np.ndarray) -> Detection:
+    """:func:`detect` from pitch and roll (n,) and :func:`config_numbers` (what the behaviour calls each step)."""
     distances = np.ascontiguousarray(distances, dtype=np.float64)
-    kept, counters, yaw, stable, turning, due, any_reading = _detect(
-        orientation,
+    n = len(distances)
+    kept = np.empty((n, 4), dtype=np.bool_)
+    flags = np.empty((5, n), dtype=np.bool_)  # stable, turning, due, any reading, valid
+    yaw = np.empty(n)
+    _detect(
+        np.ascontiguousarray(pitch, dtype=np.float64),
+        np.ascontiguousarray(roll, dtype=np.float64),
         distances,
         memory.wall_counters,
         memory.step,
-        fd.difference_range,
-        wd.difference_range,
-        wd.yaw_change_required_interval,
-        config.height.value,
-        config.height.stability_range,
-        rp.update_interval,
+        memory.detected,
+        numbers,
+        kept,
+        yaw,
+        flags,
     )
-    valid = ~np.isnan(distances[:, 4])
-    memory.wall_counters[valid] = counters[valid]
-    memory.detected[valid, :4] = np.where(kept, distances[:, :4], np.nan)[valid]
-    memory.detected[valid, 4] = distances[valid, 4]
-    memory.step[valid] += 1
-    return Detection(kept, yaw, stable, turning, due, any_reading, valid)
+    return _detection(kept, yaw, flags)
+
+
+def _detection(kept, yaw, flags) -> Detection:
+    return _build(
+        Detection,
+        kept=kept,
+        yaw=yaw,
+        stable=flags[0],
+        turning=flags[1],
+        due=flags[2],
+        any_reading=flags[3],
+        valid=flags[4],
+    )
+
+
+def detect_with_sse(pitch, roll, distances, memory: SwarmArrays, numbers: np.ndarray) -> tuple[Detection, float, float]:
+    """:func:`detect_rows`, then the spec's SSE and MSE over the kept side distances, in one compiled pass.
+
+    What the swarm scenario watches every step; the sums are ``np.sum``'s, bit for bit.
+    """
+    distances = np.ascontiguousarray(distances, dtype=np.float64)
+    n = len(distances)
+    kept, flags, yaw = np.empty((n, 4), dtype=np.bool_), np.empty((5, n), dtype=np.bool_), np.empty(n)
+    total, count = _detect_sse(
+        pitch, roll, distances, memory.wall_counters, memory.step, memory.detected, numbers, kept, yaw, flags
+    )
+    return _detection(kept, yaw, flags), float(total), (float(total) / count if count else float("nan"))
+
+
+@kernel
+def _detect_sse(pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags):  # pragma: no cover
+    _detect(pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags)
+    return _sse(detected[:, :4], numbers[_DESIRED])
 
 
 def get_errors(
@@ -146,145 +183,218 @@ def get_errors(
     position; those draw ``rng.random((k, 4))`` in row order (what k calls of
     ``rng.random(4)`` give); the second forms the errors.
     """
+    numbers = config_numbers(config)
     distances = np.ascontiguousarray(distances, dtype=np.float64)
-    found = detect(orientation, distances, memory, config)
-    draws = np.zeros((len(distances), 4))
+    orientation = np.asarray(orientation, dtype=np.float64)
+    found = detect_rows(orientation[:, 0], orientation[:, 1], distances, memory, numbers)
+    errors = np.empty((3, len(distances)))
+    _attract(
+        distances,
+        found.kept,
+        found.due,
+        found.stable,
+        found.any_reading,
+        _draws(found, rng),
+        memory.random_position,
+        numbers,
+        errors,
+    )
+    return SwarmErrors(x=errors[0], y=errors[1], z=errors[2], yaw=found.yaw, yaw_change_required=found.turning)
+
+
+def _draws(found: Detection, rng: np.random.Generator) -> np.ndarray:
+    """(n, 4) uniform draws for the finkens due a new random position, in row order (zeros elsewhere)."""
+    draws = np.zeros((len(found.due), 4))
     rows = np.flatnonzero(found.due)
     if len(rows):
         draws[rows] = rng.random((len(rows), 4))
-    rp, ar = config.random_position, config.attraction_repulsion
-    random_position = memory.random_position.copy()
-    x, y = _attract(
-        distances,
-        found.kept,
-        found.stable,
-        found.due,
-        found.any_reading,
-        draws,
-        random_position,
-        rp.object_detected_factor,
-        rp.no_object_detected_factor,
-        ar.a,
-        ar.b,
-        ar.c,
-        ar.w_cohesion,
-        ar.w_target,
+    return draws
+
+
+#: Where each number of the configuration sits in :func:`config_numbers`.
+_FLOOR, _WALL, _YAW_INTERVAL, _HEIGHT, _STABILITY, _UPDATE, _OBJECT, _FREE = range(8)
+_A, _B, _C, _W_COHESION, _W_TARGET = range(8, 13)
+_P, _I, _D, _DEFAULT, _MIN, _MAX = 13, 16, 19, 22, 25, 28  # each three: x (pitch), y (roll), z (throttle)
+_DESIRED = 31  # the desired neighbour distance √(c·ln(b/a))
+_last_config: tuple[object, np.ndarray] = (None, np.zeros(0))
+
+
+def config_numbers(config: SwarmConfig) -> np.ndarray:
+    """The configuration's numbers as one float array, the compiled kernels' view of it (kept for the last config)."""
+    global _last_config
+    if _last_config[0] is config:
+        return _last_config[1]
+    fd, wd, rp, ar = config.floor_detection, config.wall_detection, config.random_position, config.attraction_repulsion
+    gains = [config.pid.x, config.pid.y, config.pid.z]
+    limits = [config.pitch, config.roll, config.throttle]
+    numbers = np.array(
+        [
+            fd.difference_range,
+            wd.difference_range,
+            wd.yaw_change_required_interval,
+            config.height.value,
+            config.height.stability_range,
+            rp.update_interval,
+            rp.object_detected_factor,
+            rp.no_object_detected_factor,
+            ar.a,
+            ar.b,
+            ar.c,
+            ar.w_cohesion,
+            ar.w_target,
+            *(g.p for g in gains),
+            *(g.i for g in gains),
+            *(g.d for g in gains),
+            *(lim.default for lim in limits),
+            *(lim.min for lim in limits),
+            *(lim.max for lim in limits),
+            desired_distance(ar),
+        ],
+        dtype=np.float64,
     )
-    memory.random_position[found.valid] = random_position[found.valid]
-    z = config.height.value - distances[:, 4]
-    return SwarmErrors(x=x, y=y, z=z, yaw=found.yaw, yaw_change_required=found.turning)
+    _last_config = (config, numbers)
+    return numbers
 
 
-@numba.njit(cache=True)
-def _detect(
-    orientation,
-    distances,
-    wall_counters,
-    step,
-    floor_range,
-    wall_range,
-    yaw_interval,
-    height,
-    stability_range,
-    update_interval,
-):  # pragma: no cover - compiled
-    """Steps 1–5 of the spec's getErrors for every finken (see functions.get_errors)."""
-    n = distances.shape[0]
-    kept = np.zeros((n, 4), dtype=np.bool_)
-    counters = wall_counters.copy()
-    yaw = np.full(n, np.nan)
-    stable = np.zeros(n, dtype=np.bool_)
-    turning = np.zeros(n, dtype=np.bool_)
-    due = np.zeros(n, dtype=np.bool_)
-    any_reading = np.zeros(n, dtype=np.bool_)
-    floor = np.zeros(4, dtype=np.bool_)
-    wall = np.zeros(4, dtype=np.bool_)
-    required = np.zeros(4, dtype=np.bool_)
-    for k in range(n):
-        bottom = distances[k, 4]
-        if np.isnan(bottom):
-            continue
-        d = distances[k, :4]
-        pitch, roll = orientation[k, 0], orientation[k, 1]
-        angles = (-pitch, pitch, -roll, roll)
+@small_kernel
+def _detect_row(
+    k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags
+):  # pragma: no cover
+    """Steps 1–5 of the spec's getErrors for finken k (see functions.get_errors); updates its memory."""
+    bottom = distances[k, 4]
+    flags[4, k] = valid = not np.isnan(bottom)
+    yaw[k] = np.nan
+    for s in range(4):
+        kept[k, s] = False
+    flags[0, k] = flags[1, k] = flags[2, k] = flags[3, k] = False
+    if not valid:
+        return
+    floor_range, wall_range, yaw_interval = numbers[_FLOOR], numbers[_WALL], numbers[_YAW_INTERVAL]
+    d0, d1, d2, d3 = distances[k, 0], distances[k, 1], distances[k, 2], distances[k, 3]
+    d = (d0, d1, d2, d3)
+    angles = (-pitch[k], pitch[k], -roll[k], roll[k])
+    floor = [False, False, False, False]
+    wall = [False, False, False, False]
+    required = [False, False, False, False]
+    any_reading = False
+    for s in range(4):
+        cosine = math.cos((CONE_HALF_ANGLE - angles[s]) * DEGREE)
+        floor[s] = (not np.isnan(d[s])) and cosine > 0.0 and abs(d[s] - bottom / cosine) < floor_range
+        any_reading = any_reading or not np.isnan(d[s])
+    for s in range(4):
+        a, b = d[_NEIGHBOUR_A[s]], d[_NEIGHBOUR_B[s]]
+        if not (np.isnan(d[s]) or np.isnan(a) or np.isnan(b)):
+            hypotenuse = math.sqrt(a * a + b * b)
+            altitude = a * b / hypotenuse if hypotenuse > 0.0 else 0.0
+            if abs(d[s] - altitude) < wall_range:
+                wall[s] = True
+                wall_counters[k, s] += 1
+                required[s] = wall_counters[k, s] > yaw_interval
+        if not wall[s] or required[s]:
+            wall_counters[k, s] = 0
+    if required[FRONT] or required[BACK]:
+        yaw[k] = math.atan2(d[LEFT], d[RIGHT]) * RADIAN
+    elif required[LEFT] or required[RIGHT]:
+        yaw[k] = math.atan2(d[FRONT], d[BACK]) * RADIAN
+    wall_fb = wall[FRONT] or wall[BACK]
+    wall_lr = wall[LEFT] or wall[RIGHT]
+    for s in range(4):
+        beside = wall_lr if s < 2 else wall_fb
+        kept[k, s] = (not np.isnan(d[s])) and not (floor[s] or beside)
+        detected[k, s] = d[s] if kept[k, s] else np.nan
+    detected[k, 4] = bottom
+    turning = required[0] or required[1] or required[2] or required[3]
+    stable = abs(numbers[_HEIGHT] - bottom) < numbers[_STABILITY] and not turning
+    flags[0, k], flags[1, k], flags[3, k] = stable, turning, any_reading
+    flags[2, k] = stable and step[k] % numbers[_UPDATE] == 0
+    step[k] += 1
+
+
+@kernel
+def _detect(pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags):  # pragma: no cover
+    for k in range(distances.shape[0]):
+        _detect_row(k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags)
+
+
+@small_kernel
+def _attract_row(
+    k, distances, kept, due, stable, any_reading, draws, random_position, numbers, errors
+):  # pragma: no cover
+    """Step 6 of getErrors for finken k: its random position and its errors x, y (and z)."""
+    errors[2, k] = numbers[_HEIGHT] - distances[k, 4]
+    if np.isnan(distances[k, 4]):
+        errors[0, k] = errors[1, k] = np.nan
+        return
+    if not stable[k]:
+        random_position[k, 0] = random_position[k, 1] = 0.0
+    elif due[k]:
+        position = [0.0, 0.0]
         for s in range(4):
-            cosine = math.cos((CONE_HALF_ANGLE - angles[s]) * DEGREE)
-            floor[s] = (not np.isnan(d[s])) and cosine > 0.0 and abs(d[s] - bottom / cosine) < floor_range
-            any_reading[k] = any_reading[k] or not np.isnan(d[s])
-        for s in range(4):
-            a, b = d[_NEIGHBOUR_A[s]], d[_NEIGHBOUR_B[s]]
-            wall[s] = required[s] = False
-            if not (np.isnan(d[s]) or np.isnan(a) or np.isnan(b)):
-                hypotenuse = math.sqrt(a * a + b * b)
-                altitude = a * b / hypotenuse if hypotenuse > 0.0 else 0.0
-                if abs(d[s] - altitude) < wall_range:
-                    wall[s] = True
-                    counters[k, s] += 1
-                    required[s] = counters[k, s] > yaw_interval
-            if not wall[s] or required[s]:
-                counters[k, s] = 0
-        if required[FRONT] or required[BACK]:
-            yaw[k] = math.atan2(d[LEFT], d[RIGHT]) * RADIAN
-        elif required[LEFT] or required[RIGHT]:
-            yaw[k] = math.atan2(d[FRONT], d[BACK]) * RADIAN
-        wall_fb = wall[FRONT] or wall[BACK]
-        wall_lr = wall[LEFT] or wall[RIGHT]
-        for s in range(4):
-            beside = wall_lr if s < 2 else wall_fb
-            kept[k, s] = (not np.isnan(d[s])) and not (floor[s] or beside)
-        turning[k] = required[0] or required[1] or required[2] or required[3]
-        stable[k] = abs(height - bottom) < stability_range and not turning[k]
-        due[k] = stable[k] and step[k] % update_interval == 0
-    return kept, counters, yaw, stable, turning, due, any_reading
+            if not kept[k, s]:
+                low = draws[k, s] < 0.5
+                position[_RANDOM_AXIS[s]] += _RANDOM_LOW[s] if low else _RANDOM_HIGH[s]
+        factor = numbers[_OBJECT] if any_reading[k] else numbers[_FREE]
+        random_position[k, 0] = position[0] * factor
+        random_position[k, 1] = position[1] * factor
+    a, b, c = numbers[_A], numbers[_B], numbers[_C]
+    sx = sy = 0.0
+    for s in range(4):
+        if kept[k, s]:
+            x = _OBJECT_X[s] * distances[k, s]
+            y = _OBJECT_Y[s] * distances[k, s]
+            z = 0.0 * distances[k, s]
+            factor = a - b * math.exp(-(x * x + y * y + z * z) / c)
+            sx, sy = sx + x * factor, sy + y * factor
+    pull = numbers[_W_TARGET] * a
+    errors[0, k] = numbers[_W_COHESION] * sx + random_position[k, 0] * pull
+    errors[1, k] = numbers[_W_COHESION] * sy + random_position[k, 1] * pull
 
 
-@numba.njit(cache=True)
-def _attract(
+@kernel
+def _attract(distances, kept, due, stable, any_reading, draws, random_position, numbers, errors):  # pragma: no cover
+    for k in range(distances.shape[0]):
+        _attract_row(k, distances, kept, due, stable, any_reading, draws, random_position, numbers, errors)
+
+
+@small_kernel
+def _command_row(k, errors, yaw_error, yaw_now, integral, previous, numbers, dt, commands):  # pragma: no cover
+    """Finken k's pitch, roll, throttle (the spec's PIDs, limited) and yaw (NaN: leave it) from its errors."""
+    for j in range(3):
+        output, integral[k, j], previous[k, j] = pid_step(
+            errors[j, k], integral[k, j], previous[k, j], numbers[_P + j], numbers[_I + j], numbers[_D + j], dt
+        )
+        value = numbers[_DEFAULT + j] + output
+        if value < numbers[_MIN + j]:
+            value = numbers[_MIN + j]
+        if value > numbers[_MAX + j]:
+            value = numbers[_MAX + j]
+        commands[k, 3 if j == 2 else j] = value
+    target = yaw_now[k] + yaw_error[k]
+    commands[k, 2] = target - 90.0 if target > 90.0 else target
+
+
+@kernel
+def _act(
     distances,
     kept,
-    stable,
     due,
+    stable,
     any_reading,
     draws,
     random_position,
-    object_factor,
-    free_factor,
-    a,
-    b,
-    c,
-    w_cohesion,
-    w_target,
-):  # pragma: no cover - compiled
-    """Step 6 of getErrors: the random position and the attraction–repulsion errors x, y."""
-    n = distances.shape[0]
-    x_error = np.full(n, np.nan)
-    y_error = np.full(n, np.nan)
-    for k in range(n):
-        if np.isnan(distances[k, 4]):
-            continue
-        if not stable[k]:
-            random_position[k, 0] = random_position[k, 1] = 0.0
-        elif due[k]:
-            position = np.zeros(2)
-            for s in range(4):
-                if not kept[k, s]:
-                    low = draws[k, s] < 0.5
-                    position[_RANDOM_AXIS[s]] += _RANDOM_LOW[s] if low else _RANDOM_HIGH[s]
-            factor = object_factor if any_reading[k] else free_factor
-            random_position[k, 0] = position[0] * factor
-            random_position[k, 1] = position[1] * factor
-        sx = sy = 0.0
-        for s in range(4):
-            if kept[k, s]:
-                x = _OBJECT_X[s] * distances[k, s]
-                y = _OBJECT_Y[s] * distances[k, s]
-                z = 0.0 * distances[k, s]
-                factor = a - b * math.exp(-(x * x + y * y + z * z) / c)
-                sx, sy = sx + x * factor, sy + y * factor
-        pull = w_target * a
-        x_error[k] = w_cohesion * sx + random_position[k, 0] * pull
-        y_error[k] = w_cohesion * sy + random_position[k, 1] * pull
-    return x_error, y_error
+    numbers,
+    errors,
+    yaw_error,
+    yaw_now,
+    integral,
+    previous,
+    dt,
+    commands,
+):  # pragma: no cover
+    """Step 6 of getErrors, then the commands: what the behaviour does after the draws."""
+    for k in range(distances.shape[0]):
+        _attract_row(k, distances, kept, due, stable, any_reading, draws, random_position, numbers, errors)
+        _command_row(k, errors, yaw_error, yaw_now, integral, previous, numbers, dt, commands)
 
 
 def adjust_parameters(errors: np.ndarray, memory: SwarmArrays, config: SwarmConfig, dt: float) -> np.ndarray:
@@ -293,16 +403,20 @@ def adjust_parameters(errors: np.ndarray, memory: SwarmArrays, config: SwarmConf
     Column k uses ``cfg.pid.{x,y,z}`` and ``cfg.{pitch,roll,throttle}``. A NaN error
     resets that controller and gives the default.
     """
-    gains = [config.pid.x, config.pid.y, config.pid.z]
-    limits = [config.pitch, config.roll, config.throttle]
-    p = np.array([g.p for g in gains])
-    i = np.array([g.i for g in gains])
-    d = np.array([g.d for g in gains])
-    output, memory.integral, memory.previous_error = pid_update(
-        errors, memory.integral, memory.previous_error, p, i, d, dt
+    errors = np.ascontiguousarray(np.asarray(errors, dtype=np.float64).T)
+    n = errors.shape[1]
+    commands = np.empty((n, 4))
+    nothing = np.zeros(n)
+    _commands(
+        errors, nothing, nothing, memory.integral, memory.previous_error, config_numbers(config), float(dt), commands
     )
-    value = np.array([lim.default for lim in limits]) + output
-    return np.clip(value, [lim.min for lim in limits], [lim.max for lim in limits])
+    return commands[:, [0, 1, 3]]
+
+
+@kernel
+def _commands(errors, yaw_error, yaw_now, integral, previous, numbers, dt, commands):  # pragma: no cover
+    for k in range(errors.shape[1]):
+        _command_row(k, errors, yaw_error, yaw_now, integral, previous, numbers, dt, commands)
 
 
 def adjust_yaw(error: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -324,17 +438,27 @@ class SwarmBehaviour:
         self.errors: SwarmErrors | None = None
 
     def __call__(self, sim) -> None:
-        self.memory = self.memory.follow(sim.ids)
-        orientation = sim.state.orientation
-        errors = get_errors(orientation, sim.sense().distances, self.memory, self.config, sim.rng)
-        self.errors = errors
-        commands = adjust_parameters(
-            np.stack([errors.x, errors.y, errors.z], axis=-1), self.memory, self.config, sim.control_dt
-        )
-        yaw = adjust_yaw(errors.yaw, orientation[:, 2])
-        current = sim.commands
-        yaw = np.where(np.isnan(yaw), current[:, 2], yaw)
-        sim.set_commands(pitch=commands[:, 0], roll=commands[:, 1], throttle=commands[:, 2], yaw=yaw)
+        state, distances = sim.state, sim.sense().distances
+        memory = self.memory = self.memory.follow(state.ids)
+        numbers = config_numbers(self.config)
+        n = len(distances)
+        kept, flags = np.empty((n, 4), dtype=np.bool_), np.empty((5, n), dtype=np.bool_)
+        yaw_and_errors, commands = np.empty((4, n)), np.empty((n, 4))
+        yaw, errors = yaw_and_errors[0], yaw_and_errors[1:]
+        m, dt = memory, float(sim.control_dt)
+        due = _behave(
+            state.pitch, state.roll, state.yaw, distances, m.wall_counters, m.step, m.detected, m.random_position,
+            m.integral, m.previous_error, numbers, dt, kept, yaw, flags, errors, commands,
+        )  # fmt: skip
+        if due:  # the draws come between detection and attraction, in row order (see get_errors)
+            draws = np.zeros((n, 4))
+            draws[flags[2]] = sim.rng.random((due, 4))
+            _act(
+                distances, kept, flags[2], flags[0], flags[3], draws, m.random_position, numbers, errors, yaw,
+                state.yaw, m.integral, m.previous_error, dt, commands,
+            )  # fmt: skip
+        self.errors = _build(SwarmErrors, x=errors[0], y=errors[1], z=errors[2], yaw=yaw, yaw_change_required=flags[1])
+        sim.set_command_rows(commands)
 
     @property
     def detected_distances(self) -> np.ndarray:
@@ -349,15 +473,59 @@ class SwarmBehaviour:
         return mse(self.memory.detected[:, :4], self.config)
 
 
+@kernel
+def _behave(
+    pitch, roll, yaw_now, distances, wall_counters, step, detected, random_position, integral, previous, numbers, dt,
+    kept, yaw, flags, errors, commands,
+):  # pragma: no cover - compiled  # fmt: skip
+    """Detection, then — if no finken is due a random position (no draws needed) — attraction and commands.
+
+    Returns how many are due: then the caller draws and calls :func:`_act`.
+    """
+    due = 0
+    for k in range(distances.shape[0]):
+        _detect_row(k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags)
+        due += flags[2, k]
+    if due == 0:  # the draws are read for due finkens only: ``commands`` stands in
+        _act(distances, kept, flags[2], flags[0], flags[3], commands, random_position, numbers, errors, yaw,
+             yaw_now, integral, previous, dt, commands)  # fmt: skip
+    return due
+
+
+def _build(cls, **fields):
+    """A frozen dataclass of ours without the field-by-field ``__init__`` (measurably slow in the step)."""
+    instance = object.__new__(cls)
+    instance.__dict__.update(fields)
+    return instance
+
+
 def sse(side_distances: np.ndarray, config: SwarmConfig) -> float:
     """Σ (desired − actual)² over the non-NaN entries of (n, 4) kept side distances."""
-    values = side_distances[~np.isnan(side_distances)]
-    return float(np.sum((desired_distance(config.attraction_repulsion) - values) ** 2))
+    return sse_and_mse(side_distances, config)[0]
 
 
 def mse(side_distances: np.ndarray, config: SwarmConfig) -> float:
-    count = int(np.sum(~np.isnan(side_distances)))
-    return sse(side_distances, config) / count if count else float("nan")
+    return sse_and_mse(side_distances, config)[1]
+
+
+def sse_and_mse(side_distances: np.ndarray, config: SwarmConfig) -> tuple[float, float]:
+    """:func:`sse` and :func:`mse` in one compiled pass, summed as ``np.sum`` sums (bit for bit)."""
+    side = np.asarray(side_distances, dtype=np.float64)
+    total, count = _sse(side, config_numbers(config)[_DESIRED])
+    return float(total), (float(total) / count if count else float("nan"))
+
+
+@kernel
+def _sse(side, desired):  # pragma: no cover - compiled
+    squares = np.empty(side.shape[0] * side.shape[1])
+    count = 0
+    for k in range(side.shape[0]):
+        for s in range(side.shape[1]):
+            value = side[k, s]
+            if not np.isnan(value):
+                squares[count] = (desired - value) * (desired - value)
+                count += 1
+    return numpy_sum(squares, count), count
 
 
 __all__ = [
@@ -368,6 +536,12 @@ __all__ = [
     "SwarmErrors",
     "adjust_parameters",
     "adjust_yaw",
+    "config_numbers",
     "detect",
+    "detect_rows",
+    "detect_with_sse",
     "get_errors",
+    "mse",
+    "sse",
+    "sse_and_mse",
 ]
