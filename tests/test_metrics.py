@@ -51,6 +51,32 @@ def test_tree_and_all_pairs_agree():
     np.testing.assert_allclose(nearest_neighbour_distances(p[:10]), brute[:10, :10].min(axis=1))
 
 
+def test_the_grid_gives_all_pairs_bit_for_bit_on_awkward_swarms():
+    rng = np.random.default_rng(5)
+    swarms = {
+        "uniform": rng.uniform(-50, 50, (3000, 3)),
+        "a dense cluster in a sparse crowd": np.concatenate(
+            [rng.normal(0, 0.01, (300, 3)), rng.uniform(-90, 90, (300, 3))]
+        ),
+        "a line": np.stack([np.linspace(0, 100, 800), np.zeros(800), rng.uniform(0, 3, 800)], axis=-1),
+        "pairs on one spot": np.repeat(rng.uniform(-5, 5, (100, 3)), 2, axis=0),
+        "a column": np.stack([np.zeros(100), np.zeros(100), np.arange(100.0)], axis=-1),
+        "one far away": np.concatenate([rng.uniform(-1, 1, (200, 3)), [(1e6, 1e6, 0.0)]]),
+        "flat": rng.uniform(-5, 5, (300, 2)),
+    }
+    for name, p in swarms.items():
+        brute = np.linalg.norm(p[:, None] - p[None], axis=-1)
+        np.fill_diagonal(brute, np.inf)
+        assert np.array_equal(nearest_neighbour_distances(p), brute.min(axis=1)), name
+
+
+def test_a_nan_position_makes_every_distance_nan():
+    for n in (10, 200):
+        p = np.random.default_rng(n).uniform(-5, 5, (n, 3))
+        p[n // 2, 1] = np.nan
+        assert np.isnan(nearest_neighbour_distances(p)).all()
+
+
 def test_height_errors_are_signed():
     np.testing.assert_allclose(height_errors([(0, 0, 2.4), (1, 0, 2.5), (2, 0, 2.3)], 2.4), [0.0, 0.1, -0.1])
     assert height_errors(np.zeros((0, 3)), 2.4).shape == (0,)

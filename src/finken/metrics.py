@@ -27,7 +27,6 @@ from os import PathLike
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .compiled import kernel, numpy_sum, small_kernel
 
@@ -48,7 +47,7 @@ __all__ = [
     "swarm_summary",
 ]
 
-#: Below this many finkens all pairs (n² distances) are cheaper than a k-d tree.
+#: Below this many finkens all pairs (n² distances) are cheaper than a grid.
 _ALL_PAIRS_BELOW = 64
 
 
@@ -56,20 +55,99 @@ _ALL_PAIRS_BELOW = 64
 def nearest_neighbour_distances(positions: Any) -> np.ndarray:
     """(n,) centre-to-centre distance from each finken to its nearest other finken.
 
-    ``positions`` is (n, 3) (or (n, 2)). A lone finken has no neighbour: ``inf``.
-    Small swarms use all pairs; from :data:`_ALL_PAIRS_BELOW` finkens on a
-    ``scipy.spatial.cKDTree`` (about n·log n).
+    ``positions`` is (n, 3) (or (n, 2)). A lone finken has no neighbour: ``inf``; a NaN
+    position (a diverged world) makes every distance NaN. One compiled pass: all pairs
+    for small swarms, else a grid searched ring by ring around each finken (about
+    linear time at a fixed density); each distance is
+    √(Δx² + Δy² + Δz²) summed in that order, what ``np.linalg.norm`` and
+    ``scipy.spatial.cKDTree`` give, bit for bit.
     """
     p = np.asarray(positions, dtype=float)
-    n = len(p)
-    if n < 2:
-        return np.full(n, np.inf)
-    if n < _ALL_PAIRS_BELOW:
-        d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
-        np.fill_diagonal(d, np.inf)
-        return d.min(axis=1)
-    distances, _ = cKDTree(p).query(p, k=2)
-    return distances[:, 1]
+    nearest = np.empty(len(p))
+    _nearest(p, nearest)
+    return nearest
+
+
+@small_kernel
+def _distance(p, i, j):  # pragma: no cover - compiled
+    total = 0.0
+    for k in range(p.shape[1]):
+        d = p[i, k] - p[j, k]
+        total = d * d if k == 0 else total + d * d
+    return math.sqrt(total)
+
+
+@small_kernel
+def _grid_index(x, origin, size, count):  # pragma: no cover - compiled
+    c = (x - origin) / size
+    if not c >= 0.0:
+        return 0
+    return min(int(c), count - 1)
+
+
+@small_kernel
+def _all_pairs(p, nearest):  # pragma: no cover - compiled
+    n = p.shape[0]
+    for i in range(n):
+        best = math.inf
+        for j in range(n):
+            if j != i:
+                d = _distance(p, i, j)
+                if np.isnan(d):
+                    best = np.nan
+                    break
+                best = min(best, d)
+        nearest[i] = best
+
+
+@kernel
+def _nearest(p, nearest):  # pragma: no cover - compiled
+    """Each row's distance to its nearest other row (inf alone; all NaN if any position is NaN)."""
+    n = p.shape[0]
+    finite = True
+    for i in range(n):
+        for k in range(p.shape[1]):
+            finite = finite and math.isfinite(p[i, k])
+    if n < _ALL_PAIRS_BELOW or not finite:  # a diverged world is not worth a grid
+        _all_pairs(p, nearest)
+        return
+    # A grid over the horizontal bounding box, about one finken per cell, each cell a linked list.
+    x0, x1, y0, y1 = p[0, 0], p[0, 0], p[0, 1], p[0, 1]
+    for i in range(n):
+        x0, x1, y0, y1 = min(x0, p[i, 0]), max(x1, p[i, 0]), min(y0, p[i, 1]), max(y1, p[i, 1])
+    size = max(math.sqrt(max(x1 - x0, 1e-9) * max(y1 - y0, 1e-9) / n), (x1 - x0) / 2048, (y1 - y0) / 2048, 1e-9)
+    nx, ny = int((x1 - x0) / size) + 1, int((y1 - y0) / size) + 1
+    head = np.full(nx * ny, -1, np.int64)
+    after = np.empty(n, np.int64)
+    cell = np.empty(n, np.int64)
+    for i in range(n):
+        c = _grid_index(p[i, 0], x0, size, nx) * ny + _grid_index(p[i, 1], y0, size, ny)
+        cell[i], after[i], head[c] = c, head[c], i
+    for i in range(n):
+        cx, cy = cell[i] // ny, cell[i] % ny
+        best = math.inf
+        ring = 0
+        while True:  # the cells at Chebyshev distance `ring` from i's cell
+            for gx in range(max(cx - ring, 0), min(cx + ring, nx - 1) + 1):
+                edge = gx == cx - ring or gx == cx + ring
+                step = 1 if edge else 2 * ring
+                gy = cy - ring
+                while gy <= cy + ring:
+                    if 0 <= gy < ny:
+                        j = head[gx * ny + gy]
+                        while j >= 0:
+                            if j != i:
+                                d = _distance(p, i, j)
+                                best = min(best, d)
+                            j = after[j]
+                    gy += step if step > 0 else 1
+            # Anything in a farther ring is more than ring · size away.
+            if not (best > ring * size) or (
+                cx - ring <= 0 and cy - ring <= 0 and cx + ring >= nx - 1 and cy + ring >= ny - 1
+            ):
+                break
+            ring += 1
+        nearest[i] = best
 
 
 def has_neighbour_within(positions: Any, reach: float) -> np.ndarray:
@@ -315,8 +393,9 @@ def swarm_row(
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     n = len(positions)
     numbers = np.empty(5)  # height error mean, max; nearest neighbour mean, min; aggregated
-    nearest = nearest_neighbour_distances(positions) if n >= _ALL_PAIRS_BELOW else np.empty(n)
-    _swarm_numbers(positions, nearest, n >= _ALL_PAIRS_BELOW, float(target_height), sensor_range + radius, numbers)
+    nearest = np.empty(n)
+    _nearest(positions, nearest)
+    _swarm_numbers(positions, nearest, float(target_height), sensor_range + radius, numbers)
     return {
         "time_s": float(time),
         "finkens": n,
@@ -346,8 +425,8 @@ def _nan_max(a, n, sign):  # pragma: no cover - compiled
 
 
 @kernel
-def _swarm_numbers(p, nearest, known, target, reach, out):  # pragma: no cover - compiled
-    """What :func:`swarm_row` reports from positions (and the nearest neighbours, if ``known``)."""
+def _swarm_numbers(p, nearest, target, reach, out):  # pragma: no cover - compiled
+    """What :func:`swarm_row` reports from positions and their nearest neighbours, as numpy forms it."""
     n = p.shape[0]
     if n == 0:
         out[:4] = np.nan
@@ -356,18 +435,6 @@ def _swarm_numbers(p, nearest, known, target, reach, out):  # pragma: no cover -
     height = np.empty(n)
     for k in range(n):
         height[k] = abs(p[k, 2] - target)
-    if not known:  # all pairs, as nearest_neighbour_distances below _ALL_PAIRS_BELOW
-        for i in range(n):
-            best = np.inf
-            for j in range(n):
-                if j != i:
-                    d0, d1, d2 = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1], p[i, 2] - p[j, 2]
-                    d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-                    if np.isnan(d):
-                        best = np.nan
-                        break
-                    best = min(best, d)
-            nearest[i] = best
     out[0] = numpy_sum(height, n) / n
     out[1] = _nan_max(height, n, 1.0)
     out[2] = numpy_sum(nearest, n) / n
