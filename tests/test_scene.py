@@ -67,3 +67,18 @@ def test_missing_scene_file_is_a_clear_error(tmp_path):
 def test_positions_outside_the_room_or_inside_a_wall_are_refused(position):
     with pytest.raises(FinkenError, match="position"):
         Scene().check_position(position, radius=0.13)
+
+
+@pytest.mark.parametrize("position", [(7.5, 0.0, 1.0), (0.0, -7.36, 1.0), (0.0, 0.0, -1.0), (0.0, 0.0, float("nan"))])
+def test_an_array_of_positions_is_refused_with_the_first_bad_rows_message(position):
+    scene = Scene()
+    with pytest.raises(FinkenError) as one:
+        scene.check_position(position, radius=0.13)
+    rows = np.array([(0.0, 0.0, 1.0), position, (1.0, 1.0, 1.0), (9.0, 0.0, 1.0)])
+    with pytest.raises(FinkenError) as at_once:
+        scene.check_positions(rows, radius=0.13)
+    assert str(at_once.value) == str(one.value)
+    good = np.array([(0.0, 0.0, 1.0), (1.0, -2.0, 0.13)])
+    assert np.array_equal(scene.check_positions(good, radius=0.13), good)
+    with pytest.raises(FinkenError, match=r"shape \(2, 2\)"):
+        scene.check_positions(np.zeros((2, 2)), radius=0.13)

@@ -125,6 +125,19 @@ class Scene:
         hi = np.array([[-hx + t, hy + t, top], [hx + t, hy + t, top], [hx - t, -hy + t, top], [hx - t, hy + t, top]])
         return lo, hi
 
+    def check_positions(self, positions: np.ndarray, radius: float) -> np.ndarray:
+        """:meth:`check_position` for a numeric (n, 3) array at once: (n, 3) floats or the first row's error."""
+        p = np.asarray(positions, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise FinkenError(f"finken positions have shape {p.shape}; expected (n, 3)")
+        limit = self.inner_half_extent - radius
+        with np.errstate(invalid="ignore"):
+            bad = ~(np.isfinite(p).all(axis=1) & (np.abs(p[:, 0]) <= limit[0]) & (np.abs(p[:, 1]) <= limit[1]))
+            bad |= ~(p[:, 2] >= radius)
+        if bad.any():
+            self.check_position(p[np.argmax(bad)], radius)  # raises with the message for one position
+        return p
+
     def check_position(self, position: Any, radius: float, what: str = "finken") -> np.ndarray:
         """The position as a float array, or a FinkenError if it is not inside the room.
 

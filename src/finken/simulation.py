@@ -171,7 +171,8 @@ class Simulation:
         self._readings: Readings | None = None
         self.threads = threads
         if self.scene.finkens:  # one call: one pool of the right size, ids 0, 1, … in scene order
-            self.add_finkens([p.position for p in self.scene.finkens], [p.yaw for p in self.scene.finkens])
+            placements = self.scene.finkens
+            self.add_finkens(np.array([p.position for p in placements], dtype=float), [p.yaw for p in placements])
 
     # ----------------------------------------------------------------- finkens
     @property
@@ -221,7 +222,10 @@ class Simulation:
     def add_finkens(self, positions: Any, yaws: Any = None) -> np.ndarray:
         """Add several finkens at once (one model rebuild at most); returns their ids."""
         radius = self.airframe.collision_radius
-        positions = [self.scene.check_position(p, radius) for p in positions]
+        if isinstance(positions, np.ndarray) and positions.ndim == 2 and positions.dtype.kind in "iuf":
+            positions = self.scene.check_positions(positions, radius)  # at once
+        else:
+            positions = [self.scene.check_position(p, radius) for p in positions]
         count = len(positions)
         yaws = np.zeros(count) if yaws is None else np.asarray(yaws, dtype=float).reshape(count)
         if not np.all(np.isfinite(yaws)):
