@@ -2,9 +2,15 @@
 
 For each N, N finkens hover on a grid at 2.4 m in a room grown to about 4 m² per
 finken, with all sensors on: every control step runs the attitude loop and mixer,
-the MuJoCo substeps and all five sensors of every finken. The same world is then
-stepped by MuJoCo alone (no sensors, no attitude loop, constant hover forces), in
-the same process, so the ratio of the two is measured under the same conditions.
+the collision filter, the MuJoCo substeps and all five sensors of every finken
+(``full_stack``). The same world is stepped by MuJoCo alone, in the same process and
+interleaved (A, B, A, B, …), so the ratios are measured under the same load:
+
+* ``mujoco_only`` — MuJoCo as it comes: constant hover forces, every finken in its
+  collision detection, its profiling timers on; the baseline of the ratio;
+* ``mujoco_as_finken_runs_it`` — MuJoCo's own part of the full stack: timers off
+  and the collision flags the filter set (finken's settings, :mod:`finken.physics`).
+  ``overhead_us`` is the full stack's time beyond it: the Python around MuJoCo.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import mujoco
 import numpy as np
 
 from ..airframe import GRAVITY
+from ..physics import mujoco_timers
 from ..scene import Scene
 from ..simulation import Simulation
 
@@ -67,16 +74,27 @@ def full_stack(sim: Simulation):
     return run_steps
 
 
-def mujoco_only(sim: Simulation):
-    """The same world stepped by MuJoCo alone: constant hover forces, nothing else."""
+def mujoco_only(sim: Simulation, as_finken_runs_it: bool = False):
+    """The same world stepped by MuJoCo alone: constant hover forces, nothing else.
+
+    As MuJoCo comes (its timers on, every finken in collision detection), or with the
+    settings finken steps it with (timers off, the collision filter's flags as set
+    for the world's first steps; the hovering grid keeps them right).
+    """
     world = sim.world
     model, data, substeps = world.model, world.data, sim.substeps
+    if as_finken_runs_it:
+        sim.step(2)  # the filter sets the flags (the first step is taken with everyone in)
     world.qfrc[:] = 0.0
     world.qfrc[:, 2] = sim.airframe.mass * GRAVITY
 
     def run_steps(k: int) -> None:
-        for _ in range(k):
-            mujoco.mj_step(model, data, nstep=substeps)
+        mujoco_timers(not as_finken_runs_it)
+        try:
+            for _ in range(k):
+                mujoco.mj_step(model, data, substeps)
+        finally:
+            mujoco_timers(False)
 
     return run_steps
 
@@ -90,8 +108,13 @@ def rates(seconds_per_step: float, count: int, control_dt: float) -> dict:
 
 
 def measure(count: int, steps: int, repeats: int = 3) -> dict:
-    sim, bare_sim = hovering_simulation(count), hovering_simulation(count)
-    best = best_seconds_per_step({"full": full_stack(sim), "bare": mujoco_only(bare_sim)}, steps, repeats)
+    sim, bare_sim, settled_sim = hovering_simulation(count), hovering_simulation(count), hovering_simulation(count)
+    workloads = {
+        "full": full_stack(sim),
+        "bare": mujoco_only(bare_sim),
+        "settled": mujoco_only(settled_sim, as_finken_runs_it=True),
+    }
+    best = best_seconds_per_step(workloads, steps, repeats)
     return {
         "finkens": count,
         "room_size_m": list(sim.scene.room_size),
@@ -99,6 +122,9 @@ def measure(count: int, steps: int, repeats: int = 3) -> dict:
         "full_stack": rates(best["full"], count, sim.control_dt),
         "mujoco_only": rates(best["bare"], count, sim.control_dt),
         "full_to_mujoco_ratio": round(best["full"] / best["bare"], 3),
+        "mujoco_as_finken_runs_it": rates(best["settled"], count, sim.control_dt),
+        "overhead_us": round((best["full"] - best["settled"]) * 1e6, 2),
+        "colliding": sim.world.colliding,
     }
 
 

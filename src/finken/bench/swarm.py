@@ -10,21 +10,56 @@ timed interleaved in one run:
   each step (state, errors, PIDs, commands) and the hover commands then put back,
   so the world stays the core's: the difference is the behaviour's own cost;
 * ``flying swarm`` — the behaviour in charge: the finkens move, come closer and
-  see more neighbours, so sensing and contacts cost more as well (for information).
+  see more neighbours, so sensing and contacts cost more as well;
+* ``flying swarm, episode`` — the same through the one episode loop
+  (:meth:`finken.episode.Episode.step` with :class:`GridSwarm`, the swarm scenario on
+  this grid): the behaviour, the acted state and readings, the contacts by the one
+  rule and the scenario's metrics of every step (what ``finken run`` does, without
+  writing files). ``episode_to_core`` is the target's ratio (≤ 2 at 4 finkens).
 """
 
 from __future__ import annotations
 
 import mujoco
+import numpy as np
 
+from ..episode import Episode
+from ..scenarios.swarm import SwarmScenario
+from ..scene import Scene
+from ..simulation import Simulation
 from ..swarm.behaviour import SwarmBehaviour
-from .core import best_seconds_per_step, full_stack, hovering_simulation, rates, steps_for
+from .core import best_seconds_per_step, full_stack, grid_positions, hovering_simulation, rates, steps_for
+
+
+class GridSwarm(SwarmScenario):
+    """The swarm scene with its finkens on the core benchmark's grid (the placement rule has only 81 spots)."""
+
+    def build(self, seed: int):
+        count = self.parameters.finkens
+        scene = Scene.for_finkens(count)
+        controller = self.controller()
+        sim = Simulation(scene, seed=seed, controller=controller)
+        sim.add_finkens(grid_positions(scene, count))
+        return sim, controller
+
+
+def episode_steps(count: int, seed: int = 0):
+    """Steps of the swarm scenario's episode on the grid, as ``full_stack`` runs them."""
+    episode = Episode(GridSwarm(finkens=count), seed)
+
+    def run_steps(k: int) -> None:
+        for _ in range(k):
+            episode.step()
+
+    return run_steps
 
 
 def _behaviour_then_hover(behaviour: SwarmBehaviour):
     def controller(sim) -> None:
         behaviour(sim)
-        sim.set_commands(pitch=0.0, roll=0.0, yaw=0.0, throttle=sim.airframe.hover_throttle)
+        hover = np.zeros((sim.finken_count, 4))
+        hover[:, 3] = sim.airframe.hover_throttle
+        sim.set_command_rows(hover)
 
     return controller
 
@@ -35,11 +70,13 @@ def measure(count: int, steps: int, repeats: int) -> dict:
     computing.controller = _behaviour_then_hover(SwarmBehaviour())
     flying = hovering_simulation(count)
     flying.controller = SwarmBehaviour()
-    best = best_seconds_per_step(
-        {"core": full_stack(core), "computing": full_stack(computing), "flying": full_stack(flying)},
-        steps,
-        repeats,
-    )
+    workloads = {
+        "core": full_stack(core),
+        "computing": full_stack(computing),
+        "flying": full_stack(flying),
+        "episode": episode_steps(count),
+    }
+    best = best_seconds_per_step(workloads, steps, repeats)
     dt = core.control_dt
     return {
         "finkens": count,
@@ -49,6 +86,8 @@ def measure(count: int, steps: int, repeats: int) -> dict:
         "behaviour_overhead": round(best["computing"] / best["core"] - 1.0, 3),
         "flying_swarm": rates(best["flying"], count, dt),
         "flying_swarm_to_core": round(best["flying"] / best["core"], 3),
+        "flying_swarm_episode": rates(best["episode"], count, dt),
+        "episode_to_core": round(best["episode"] / best["core"], 3),
     }
 
 

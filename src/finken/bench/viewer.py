@@ -32,25 +32,10 @@ import time
 from typing import Any
 
 from ..episode import Episode
-from ..scenarios.swarm import SwarmScenario
-from ..scene import Scene
-from ..simulation import Simulation
 from ..viewer.loop import SimulationRunner
-from .core import grid_positions
+from .swarm import GridSwarm
 
 CHROMIUM = "/usr/bin/chromium"
-
-
-class GridSwarm(SwarmScenario):
-    """The swarm scene with its finkens on the core benchmark's grid (the placement rule has only 81 spots)."""
-
-    def build(self, seed: int):
-        count = self.parameters.finkens
-        scene = Scene.for_finkens(count)
-        controller = self.controller()
-        sim = Simulation(scene, seed=seed, controller=controller)
-        sim.add_finkens(grid_positions(scene, count))
-        return sim, controller
 
 
 def _runner(n: int, speed: float | None) -> SimulationRunner:

@@ -19,6 +19,12 @@ def register(subparsers) -> None:
         default=None,
         help="seeds per case for 'landscape' (default 50) and 'aggregation' (default 20)",
     )
+    parser.add_argument(
+        "--baseline",
+        metavar="DIR",
+        default=None,
+        help="for 'scale': also measure the code in DIR (another checkout's src) against this one, interleaved",
+    )
     parser.set_defaults(func=run_benchmark)
 
 
@@ -53,9 +59,13 @@ def _aggregation(args) -> dict:
 
 
 def _scale(args) -> dict:
+    from pathlib import Path
+
     from ..bench import scale
 
-    return scale.run(args.finkens or (1000, 3000, 10000, 30000), quick=args.quick)
+    if args.baseline is not None and not (Path(args.baseline) / "finken" / "__init__.py").is_file():
+        raise FinkenError(f"--baseline {args.baseline}: no finken package there (give a checkout's src directory)")
+    return scale.run(args.finkens or (1000, 3000, 10000, 30000), quick=args.quick, baseline_source=args.baseline)
 
 
 def _viewer(args) -> dict:
