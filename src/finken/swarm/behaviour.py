@@ -20,8 +20,10 @@ import numpy as np
 from ..compiled import kernel, numpy_sum, small_kernel
 from ..frames import SENSOR_NAMES
 from ..pid import pid_step
+from ..simulation import rows_by_id
 from .config import SwarmConfig, prepare_config
-from .functions import CONE_HALF_ANGLE, DEGREE, RADIAN, desired_distance
+from .functions import DEGREE, RADIAN, desired_distance
+from .tilt import is_distance_to_floor_tilted, side_down_cosines, tilt_compensated_height
 
 FRONT, BACK, LEFT, RIGHT = range(4)
 #: Each side sensor's two neighbours, as the spec's wall check uses them.
@@ -66,9 +68,7 @@ class SwarmArrays:
         if ids is self.ids or np.array_equal(ids, self.ids):
             return self
         fresh = SwarmArrays.empty(ids)
-        rows = np.searchsorted(self.ids, ids)
-        rows = np.minimum(rows, max(len(self.ids) - 1, 0))
-        known = (self.ids[rows] == ids) if len(self.ids) else np.zeros(len(ids), dtype=bool)
+        rows, known = rows_by_id(self.ids, ids)
         for name in ("step", "wall_counters", "detected", "random_position", "integral", "previous_error"):
             getattr(fresh, name)[known] = getattr(self, name)[rows[known]]
         return fresh
@@ -96,6 +96,23 @@ class Detection:
     due: np.ndarray  # (n,) bool: stable and due a new random position
     any_reading: np.ndarray  # (n,) bool: some side reading at all
     valid: np.ndarray  # (n,) bool: a bottom reading (else nothing is computed)
+    floor: np.ndarray  # (n, 4) bool: the floor rule says this side reading is the floor
+    wall: np.ndarray  # (n, 4) bool: the wall rule says this side faces a wall
+    height: np.ndarray  # (n,) the height the behaviour flies by: the bottom reading, or tilt-compensated
+
+
+def usable(distances: np.ndarray, config: SwarmConfig) -> np.ndarray:
+    """The readings the behaviour uses: side readings beyond ``readings.max_distance`` become NaN.
+
+    (The compiled passes apply the same limit themselves, as they read each row.)
+    """
+    limit = config.readings.max_distance
+    if limit is None:
+        return distances
+    out = np.array(distances, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        out[:, :4][out[:, :4] > limit] = np.nan
+    return out
 
 
 def detect(orientation: np.ndarray, distances: np.ndarray, memory: SwarmArrays, config: SwarmConfig) -> Detection:
@@ -116,9 +133,7 @@ def detect_rows(pitch, roll, distances, memory: SwarmArrays, numbers: np.ndarray
     """:func:`detect` from pitch and roll (n,) and :func:`config_numbers` (what the behaviour calls each step)."""
     distances = np.ascontiguousarray(distances, dtype=np.float64)
     n = len(distances)
-    kept = np.empty((n, 4), dtype=np.bool_)
-    flags = np.empty((5, n), dtype=np.bool_)  # stable, turning, due, any reading, valid
-    yaw = np.empty(n)
+    kept, flags, yaw, height = _detection_arrays(n)
     _detect(
         np.ascontiguousarray(pitch, dtype=np.float64),
         np.ascontiguousarray(roll, dtype=np.float64),
@@ -130,11 +145,17 @@ def detect_rows(pitch, roll, distances, memory: SwarmArrays, numbers: np.ndarray
         kept,
         yaw,
         flags,
+        height,
     )
-    return _detection(kept, yaw, flags)
+    return _detection(kept, yaw, flags, height)
 
 
-def _detection(kept, yaw, flags) -> Detection:
+def _detection_arrays(n: int):
+    """kept (n, 4), flags (13, n: stable, turning, due, any reading, valid, floor ×4, wall ×4), yaw, height (n,)."""
+    return np.empty((n, 4), dtype=np.bool_), np.empty((_FLAGS, n), dtype=np.bool_), np.empty(n), np.empty(n)
+
+
+def _detection(kept, yaw, flags, height) -> Detection:
     return _build(
         Detection,
         kept=kept,
@@ -144,6 +165,9 @@ def _detection(kept, yaw, flags) -> Detection:
         due=flags[2],
         any_reading=flags[3],
         valid=flags[4],
+        floor=flags[5:9].T,
+        wall=flags[9:13].T,
+        height=height,
     )
 
 
@@ -154,16 +178,28 @@ def detect_with_sse(pitch, roll, distances, memory: SwarmArrays, numbers: np.nda
     """
     distances = np.ascontiguousarray(distances, dtype=np.float64)
     n = len(distances)
-    kept, flags, yaw = np.empty((n, 4), dtype=np.bool_), np.empty((5, n), dtype=np.bool_), np.empty(n)
+    kept, flags, yaw, height = _detection_arrays(n)
     total, count = _detect_sse(
-        pitch, roll, distances, memory.wall_counters, memory.step, memory.detected, numbers, kept, yaw, flags
+        np.ascontiguousarray(pitch, dtype=np.float64),
+        np.ascontiguousarray(roll, dtype=np.float64),
+        distances,
+        memory.wall_counters,
+        memory.step,
+        memory.detected,
+        numbers,
+        kept,
+        yaw,
+        flags,
+        height,
     )
-    return _detection(kept, yaw, flags), float(total), (float(total) / count if count else float("nan"))
+    return _detection(kept, yaw, flags, height), float(total), (float(total) / count if count else float("nan"))
 
 
 @kernel
-def _detect_sse(pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags):  # pragma: no cover
-    _detect(pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags)
+def _detect_sse(
+    pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags, height
+):  # pragma: no cover
+    _detect(pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags, height)
     return _sse(detected[:, :4], numbers[_DESIRED])
 
 
@@ -194,6 +230,7 @@ def get_errors(
         found.due,
         found.stable,
         found.any_reading,
+        found.height,
         _draws(found, rng),
         memory.random_position,
         numbers,
@@ -216,6 +253,8 @@ _FLOOR, _WALL, _YAW_INTERVAL, _HEIGHT, _STABILITY, _UPDATE, _OBJECT, _FREE = ran
 _A, _B, _C, _W_COHESION, _W_TARGET = range(8, 13)
 _P, _I, _D, _DEFAULT, _MIN, _MAX = 13, 16, 19, 22, 25, 28  # each three: x (pitch), y (roll), z (throttle)
 _DESIRED = 31  # the desired neighbour distance √(c·ln(b/a))
+_TILT, _HALF_ANGLE, _MAX_DISTANCE = 32, 33, 34  # tilt compensation (1.0 on), the cone half-angle, side limit
+_FLAGS = 13  # rows of the detection's flags
 _last_config: tuple[object, np.ndarray] = (None, np.zeros(0))
 
 
@@ -249,6 +288,9 @@ def config_numbers(config: SwarmConfig) -> np.ndarray:
             *(lim.min for lim in limits),
             *(lim.max for lim in limits),
             desired_distance(ar),
+            1.0 if fd.tilt_compensation else 0.0,
+            fd.cone_half_angle,
+            math.inf if config.readings.max_distance is None else config.readings.max_distance,
         ],
         dtype=np.float64,
     )
@@ -257,30 +299,51 @@ def config_numbers(config: SwarmConfig) -> np.ndarray:
 
 
 @small_kernel
+def _usable(value, limit):  # pragma: no cover - compiled
+    """A side reading beyond ``readings.max_distance`` is no reading (see :func:`usable`)."""
+    return np.nan if value > limit else value
+
+
+@small_kernel
 def _detect_row(
-    k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags
+    k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags, height
 ):  # pragma: no cover
     """Steps 1–5 of the spec's getErrors for finken k (see functions.get_errors); updates its memory."""
     bottom = distances[k, 4]
     flags[4, k] = valid = not np.isnan(bottom)
-    yaw[k] = np.nan
+    yaw[k] = height[k] = np.nan
     for s in range(4):
         kept[k, s] = False
-    flags[0, k] = flags[1, k] = flags[2, k] = flags[3, k] = False
+    for f in range(_FLAGS):
+        if f != 4:
+            flags[f, k] = False
     if not valid:
         return
     floor_range, wall_range, yaw_interval = numbers[_FLOOR], numbers[_WALL], numbers[_YAW_INTERVAL]
-    d0, d1, d2, d3 = distances[k, 0], distances[k, 1], distances[k, 2], distances[k, 3]
+    half_angle, limit = numbers[_HALF_ANGLE], numbers[_MAX_DISTANCE]
+    d0, d1 = _usable(distances[k, 0], limit), _usable(distances[k, 1], limit)
+    d2, d3 = _usable(distances[k, 2], limit), _usable(distances[k, 3], limit)
     d = (d0, d1, d2, d3)
-    angles = (-pitch[k], pitch[k], -roll[k], roll[k])
     floor = [False, False, False, False]
     wall = [False, False, False, False]
     required = [False, False, False, False]
     any_reading = False
-    for s in range(4):
-        cosine = math.cos((CONE_HALF_ANGLE - angles[s]) * DEGREE)
-        floor[s] = (not np.isnan(d[s])) and cosine > 0.0 and abs(d[s] - bottom / cosine) < floor_range
-        any_reading = any_reading or not np.isnan(d[s])
+    if numbers[_TILT] != 0.0:
+        level = tilt_compensated_height(bottom, pitch[k], roll[k])
+        downs = side_down_cosines(pitch[k], roll[k])
+        for s in range(4):
+            floor[s] = (not np.isnan(d[s])) and is_distance_to_floor_tilted(
+                d[s], level, downs[s], half_angle, floor_range
+            )
+            any_reading = any_reading or not np.isnan(d[s])
+    else:
+        level = bottom
+        angles = (-pitch[k], pitch[k], -roll[k], roll[k])
+        for s in range(4):
+            cosine = math.cos((half_angle - angles[s]) * DEGREE)
+            floor[s] = (not np.isnan(d[s])) and cosine > 0.0 and abs(d[s] - bottom / cosine) < floor_range
+            any_reading = any_reading or not np.isnan(d[s])
+    height[k] = level
     for s in range(4):
         a, b = d[_NEIGHBOUR_A[s]], d[_NEIGHBOUR_B[s]]
         if not (np.isnan(d[s]) or np.isnan(a) or np.isnan(b)):
@@ -302,26 +365,29 @@ def _detect_row(
         beside = wall_lr if s < 2 else wall_fb
         kept[k, s] = (not np.isnan(d[s])) and not (floor[s] or beside)
         detected[k, s] = d[s] if kept[k, s] else np.nan
+        flags[5 + s, k], flags[9 + s, k] = floor[s], wall[s]
     detected[k, 4] = bottom
     turning = required[0] or required[1] or required[2] or required[3]
-    stable = abs(numbers[_HEIGHT] - bottom) < numbers[_STABILITY] and not turning
+    stable = abs(numbers[_HEIGHT] - level) < numbers[_STABILITY] and not turning
     flags[0, k], flags[1, k], flags[3, k] = stable, turning, any_reading
     flags[2, k] = stable and step[k] % numbers[_UPDATE] == 0
     step[k] += 1
 
 
 @kernel
-def _detect(pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags):  # pragma: no cover
+def _detect(
+    pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags, height
+):  # pragma: no cover
     for k in range(distances.shape[0]):
-        _detect_row(k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags)
+        _detect_row(k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags, height)
 
 
 @small_kernel
 def _attract_row(
-    k, distances, kept, due, stable, any_reading, draws, random_position, numbers, errors
+    k, distances, kept, due, stable, any_reading, height, draws, random_position, numbers, errors
 ):  # pragma: no cover
-    """Step 6 of getErrors for finken k: its random position and its errors x, y (and z)."""
-    errors[2, k] = numbers[_HEIGHT] - distances[k, 4]
+    """Step 6 of getErrors for finken k: its random position and its errors x, y (and z, from the height flown by)."""
+    errors[2, k] = numbers[_HEIGHT] - height[k]
     if np.isnan(distances[k, 4]):
         errors[0, k] = errors[1, k] = np.nan
         return
@@ -351,9 +417,11 @@ def _attract_row(
 
 
 @kernel
-def _attract(distances, kept, due, stable, any_reading, draws, random_position, numbers, errors):  # pragma: no cover
+def _attract(
+    distances, kept, due, stable, any_reading, height, draws, random_position, numbers, errors
+):  # pragma: no cover
     for k in range(distances.shape[0]):
-        _attract_row(k, distances, kept, due, stable, any_reading, draws, random_position, numbers, errors)
+        _attract_row(k, distances, kept, due, stable, any_reading, height, draws, random_position, numbers, errors)
 
 
 @small_kernel
@@ -380,6 +448,7 @@ def _act(
     due,
     stable,
     any_reading,
+    height,
     draws,
     random_position,
     numbers,
@@ -393,7 +462,7 @@ def _act(
 ):  # pragma: no cover
     """Step 6 of getErrors, then the commands: what the behaviour does after the draws."""
     for k in range(distances.shape[0]):
-        _attract_row(k, distances, kept, due, stable, any_reading, draws, random_position, numbers, errors)
+        _attract_row(k, distances, kept, due, stable, any_reading, height, draws, random_position, numbers, errors)
         _command_row(k, errors, yaw_error, yaw_now, integral, previous, numbers, dt, commands)
 
 
@@ -442,19 +511,19 @@ class SwarmBehaviour:
         memory = self.memory = self.memory.follow(state.ids)
         numbers = config_numbers(self.config)
         n = len(distances)
-        kept, flags = np.empty((n, 4), dtype=np.bool_), np.empty((5, n), dtype=np.bool_)
-        yaw_and_errors, commands = np.empty((4, n)), np.empty((n, 4))
-        yaw, errors = yaw_and_errors[0], yaw_and_errors[1:]
+        kept, flags = np.empty((n, 4), dtype=np.bool_), np.empty((_FLAGS, n), dtype=np.bool_)
+        numbers_by_row, commands = np.empty((5, n)), np.empty((n, 4))
+        yaw, errors, height = numbers_by_row[0], numbers_by_row[1:4], numbers_by_row[4]
         m, dt = memory, float(sim.control_dt)
         due = _behave(
             state.pitch, state.roll, state.yaw, distances, m.wall_counters, m.step, m.detected, m.random_position,
-            m.integral, m.previous_error, numbers, dt, kept, yaw, flags, errors, commands,
+            m.integral, m.previous_error, numbers, dt, kept, yaw, flags, height, errors, commands,
         )  # fmt: skip
         if due:  # the draws come between detection and attraction, in row order (see get_errors)
             draws = np.zeros((n, 4))
             draws[flags[2]] = sim.rng.random((due, 4))
             _act(
-                distances, kept, flags[2], flags[0], flags[3], draws, m.random_position, numbers, errors, yaw,
+                distances, kept, flags[2], flags[0], flags[3], height, draws, m.random_position, numbers, errors, yaw,
                 state.yaw, m.integral, m.previous_error, dt, commands,
             )  # fmt: skip
         self.errors = _build(SwarmErrors, x=errors[0], y=errors[1], z=errors[2], yaw=yaw, yaw_change_required=flags[1])
@@ -476,7 +545,7 @@ class SwarmBehaviour:
 @kernel
 def _behave(
     pitch, roll, yaw_now, distances, wall_counters, step, detected, random_position, integral, previous, numbers, dt,
-    kept, yaw, flags, errors, commands,
+    kept, yaw, flags, height, errors, commands,
 ):  # pragma: no cover - compiled  # fmt: skip
     """Detection, then — if no finken is due a random position (no draws needed) — attraction and commands.
 
@@ -484,10 +553,10 @@ def _behave(
     """
     due = 0
     for k in range(distances.shape[0]):
-        _detect_row(k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags)
+        _detect_row(k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags, height)
         due += flags[2, k]
     if due == 0:  # the draws are read for due finkens only: ``commands`` stands in
-        _act(distances, kept, flags[2], flags[0], flags[3], commands, random_position, numbers, errors, yaw,
+        _act(distances, kept, flags[2], flags[0], flags[3], height, commands, random_position, numbers, errors, yaw,
              yaw_now, integral, previous, dt, commands)  # fmt: skip
     return due
 
@@ -544,4 +613,5 @@ __all__ = [
     "mse",
     "sse",
     "sse_and_mse",
+    "usable",
 ]
