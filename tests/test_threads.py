@@ -7,15 +7,16 @@ import pytest
 from finken import FinkenError
 from finken.bench.core import grid_positions
 from finken.scene import Scene
+from finken.sensors.models import MB1232
 from finken.simulation import PARALLEL_FROM, THREADS_VARIABLE, Simulation
 from finken.swarm.behaviour import SwarmBehaviour
 
 pytestmark = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread on this machine")
 
 
-def swarm(threads: int, count: int = 2500, steps: int = 30):
+def swarm(threads: int, count: int = 2500, steps: int = 30, **scene_options):
     """A crowded flying swarm (the spec's behaviour), with finkens coming and going; every step's bytes."""
-    scene = Scene.for_finkens(count // 8)  # eight times the bench's density: neighbours, contacts
+    scene = Scene.for_finkens(count // 8, **scene_options)  # eight times the bench's density: neighbours, contacts
     sim = Simulation(scene, seed=4, controller=SwarmBehaviour(), threads=threads)
     rng = np.random.default_rng(4)
     positions = grid_positions(scene, count, height=2.4)
@@ -30,6 +31,8 @@ def swarm(threads: int, count: int = 2500, steps: int = 30):
             + sim.world.data.qvel.tobytes()
             + readings.distances.tobytes()
             + readings.hit_id.tobytes()
+            + readings.true_distances.tobytes()
+            + readings.true_hit_id.tobytes()
             + sim.contacts().tobytes()
         )
         touching += len(sim.contacts())
@@ -45,6 +48,15 @@ def test_two_threads_fly_the_same_swarm_as_one():
     assert sim_one.threads == 1 and sim_two.threads == 2
     assert touching > 100  # the swarm touches: contacts are compared too
     assert sim_two.world.colliding < sim_two.world.active_count  # and the collision filter ran on both threads
+    assert one == two
+
+
+def test_two_threads_give_the_same_modelled_sonar_readings_as_one():
+    one, sim_one, _ = swarm(threads=1, count=2100, steps=12, sensors=MB1232)
+    two, sim_two, _ = swarm(threads=2, count=2100, steps=12, sensors=MB1232)
+    assert sim_two.sonar_models is not None
+    readings = sim_two.sense()
+    assert not np.array_equal(readings.distances, readings.true_distances, equal_nan=True)  # the models ran
     assert one == two
 
 
