@@ -197,3 +197,19 @@ def test_the_main_job_runs_twice_without_overwriting_its_first_outputs(tmp_path,
         assert code == 0, err
     first, second = tmp_path / "out" / "swarm-seed0", tmp_path / "out" / "swarm-seed0-2"
     assert (first / "timeseries.csv").exists() and (second / "timeseries.csv").exists()
+
+
+def test_bench_scale_refuses_a_baseline_without_finken(tmp_path):
+    code, _, err = main_capture(["bench", "scale", "--finkens", "4", "--quick", "--baseline", str(tmp_path)])
+    assert code == 2 and f"--baseline {tmp_path}: no finken package there" in err and "Traceback" not in err
+
+
+def test_bench_core_measures_mujoco_as_finken_runs_it(capsys):
+    assert main(["bench", "core", "--finkens", "4", "--quick"]) == 0
+    (result,) = json.loads(capsys.readouterr().out)["results"]
+    assert result["colliding"] == 0  # a hovering grid: the filter leaves nobody in collision detection
+    assert result["mujoco_as_finken_runs_it"]["ms_per_control_step"] > 0
+    steps = {key: result[key]["ms_per_control_step"] for key in ("full_stack", "mujoco_as_finken_runs_it")}
+    assert result["overhead_us"] == pytest.approx(
+        (steps["full_stack"] - steps["mujoco_as_finken_runs_it"]) * 1e3, abs=1.0
+    )

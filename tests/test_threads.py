@@ -52,7 +52,7 @@ def test_two_threads_fly_the_same_swarm_as_one():
 
 
 def test_two_threads_give_the_same_modelled_sonar_readings_as_one():
-    one, sim_one, _ = swarm(threads=1, count=2100, steps=12, sensors=MB1232)
+    one, _, _ = swarm(threads=1, count=2100, steps=12, sensors=MB1232)
     two, sim_two, _ = swarm(threads=2, count=2100, steps=12, sensors=MB1232)
     assert sim_two.sonar_models is not None
     readings = sim_two.sense()
