@@ -129,7 +129,13 @@ class AttitudeController:
         self.previous[slots] = 0.0
 
     def apply(
-        self, qpos: np.ndarray, qvel: np.ndarray, commands: np.ndarray, active: np.ndarray, qfrc: np.ndarray
+        self,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        commands: np.ndarray,
+        active: np.ndarray,
+        qfrc: np.ndarray,
+        rotor_outputs: np.ndarray | None = None,
     ) -> None:
         """One control step: write every slot's force and torque into ``qfrc`` (capacity, 6).
 
@@ -138,12 +144,18 @@ class AttitudeController:
         Active slots get thrust along the body's up axis and drag against their
         velocity (world frame) and the rotors' torque (body frame, as MuJoCo's free
         joints take it); parked slots get a force that carries their weight.
+        ``rotor_outputs`` (capacity, 4), where a row is not NaN, are that slot's four
+        mixer outputs given directly (a behaviour that drives the rotors itself): the
+        attitude loop is skipped for it and its PID state left as it is.
         """
         a = self.airframe
+        if rotor_outputs is None:
+            rotor_outputs = np.full((len(commands), 4), np.nan)
         _control_step(
             qpos,
             qvel,
             commands,
+            rotor_outputs,
             active,
             self.integral,
             self.previous,
@@ -163,6 +175,7 @@ def _control_step(
     qpos,
     qvel,
     commands,
+    rotor_outputs,
     active,
     integral,
     previous,
@@ -190,18 +203,25 @@ def _control_step(
             -np.arctan2(r21, r22) / deg,
             np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z)) / deg,
         )
-        correction = np.empty(3)
-        for j in range(3):
-            error = ((commands[k, j] - attitude[j] + 180.0) % 360.0 - 180.0) * deg
-            integral[k, j] += error
-            correction[j] = gains[0, j] * error + gains[1, j] * integral[k, j] + gains[2, j] * (error - previous[k, j])
-            previous[k, j] = error
+        direct = not np.isnan(rotor_outputs[k, 0])
+        correction = np.zeros(3)
+        if not direct:
+            for j in range(3):
+                error = ((commands[k, j] - attitude[j] + 180.0) % 360.0 - 180.0) * deg
+                integral[k, j] += error
+                correction[j] = (
+                    gains[0, j] * error + gains[1, j] * integral[k, j] + gains[2, j] * (error - previous[k, j])
+                )
+                previous[k, j] = error
         base = base_per_throttle * min(100.0, max(0.0, commands[k, 3]))
         thrust = tx = ty = tz = 0.0
         for i in range(4):
-            u = base * (
-                1.0 + correction[0] * rotors[i, 2] + correction[1] * rotors[i, 3] + correction[2] * rotors[i, 4]
-            )
+            if direct:
+                u = rotor_outputs[k, i]
+            else:
+                u = base * (
+                    1.0 + correction[0] * rotors[i, 2] + correction[1] * rotors[i, 3] + correction[2] * rotors[i, 4]
+                )
             u = max(u, 0.0)
             f = thrust_per_unit * u
             thrust += f

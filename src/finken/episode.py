@@ -91,6 +91,7 @@ class Episode:
         self.interrupted = False
         self.wall_time = 0.0
         self._pending_adds = 0
+        self._finished = False
         scenario.begin(self)
         self.recorder = None
         if record is not None:
@@ -183,9 +184,14 @@ class Episode:
         return self
 
     def close(self) -> None:
-        """Finish the recording (marked interrupted if the run was)."""
-        if self.recorder is not None:
-            self.recorder.close(interrupted=self.interrupted)
+        """End the episode: the scenario's :meth:`~finken.scenario.Scenario.finish` (once), then the recording."""
+        try:
+            if not self._finished:
+                self._finished = True
+                self.scenario.finish(self)
+        finally:
+            if self.recorder is not None:
+                self.recorder.close(interrupted=self.interrupted)
 
     def summary(self) -> dict[str, Any]:
         return self.scenario.summary(self)

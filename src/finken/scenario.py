@@ -11,7 +11,7 @@ drive it through :class:`~finken.episode.Episode`, the one episode loop:
 * the hooks around each step: :meth:`~Scenario.begin` (an episode starts),
   :meth:`~Scenario.after_step` (what happens beyond the controller, e.g. finkens
   added every so often), :meth:`~Scenario.done` (a stop condition),
-  :meth:`~Scenario.add_finken` (the SPACE key);
+  :meth:`~Scenario.add_finken` (the SPACE key), :meth:`~Scenario.finish` (it ended);
 * its metrics: :meth:`~Scenario.metrics`, a dict of named numbers per step computed
   from the simulation's state and readings (never from a controller's internals), and
   :meth:`~Scenario.summary` at the end;
@@ -156,6 +156,9 @@ class Scenario:
     def done(self, episode: Episode) -> bool:
         """A stop condition besides the duration."""
         return False
+
+    def finish(self, episode: Episode) -> None:
+        """The episode has ended (once, before its recording is closed): release what it holds."""
 
     def add_finken(self, episode: Episode) -> int:
         """One more finken (SPACE); the default is the original placement rule."""

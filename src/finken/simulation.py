@@ -154,6 +154,7 @@ class Simulation:
         self.attitude = AttitudeController(self.airframe)
         self.sensors = ProximitySensors(*self.scene.wall_boxes(), finken_radius=self.airframe.collision_radius)
         self._commands = np.zeros((0, 4))  # per slot: pitch, roll, yaw, throttle
+        self._rotor_outputs = np.zeros((0, 4))  # per slot: mixer outputs given directly, NaN = the attitude loop
         self._ids = np.zeros(0, dtype=np.int64)
         self._slots = np.zeros(0, dtype=np.int64)
         self._next_id = 0
@@ -173,6 +174,11 @@ class Simulation:
     @property
     def time(self) -> float:
         return self.world.time
+
+    @property
+    def next_id(self) -> int:
+        """The id the next finken added will get (ids are never reused)."""
+        return self._next_id
 
     def add_finken(self, position: Any = None, yaw: float = 0.0) -> int:
         """Add a finken at rest and return its id; ``position=None`` uses the original rule."""
@@ -195,6 +201,7 @@ class Simulation:
         self.attitude.reset(slots)
         self._commands[slots] = (0.0, 0.0, 0.0, 0.0)
         self._commands[slots, 2] = yaws
+        self._rotor_outputs[slots] = np.nan
         ids = np.arange(self._next_id, self._next_id + count)
         self._next_id += count
         self._ids = np.concatenate([self._ids, ids])
@@ -208,6 +215,7 @@ class Simulation:
         self.world.park(np.array([slot]))
         self.attitude.reset(slot)
         self._commands[slot] = 0.0
+        self._rotor_outputs[slot] = np.nan
         self._ids = np.delete(self._ids, row)
         self._slots = np.delete(self._slots, row)
         self._cache.clear()
@@ -273,6 +281,7 @@ class Simulation:
         extra = capacity - len(self._commands)
         if extra > 0:
             self._commands = np.vstack([self._commands, np.zeros((extra, 4))])
+            self._rotor_outputs = np.vstack([self._rotor_outputs, np.full((extra, 4), np.nan)])
             self.attitude.resize(capacity)
 
     # ---------------------------------------------------------------- commands
@@ -310,6 +319,31 @@ class Simulation:
         """(n, 4): pitch, roll, yaw (degrees), throttle (percent)."""
         return self._commands[self._slots].copy()
 
+    def set_rotor_outputs(self, outputs: Any = None) -> None:
+        """Drive the rotors directly: (n, 4) mixer outputs in row order, a NaN row for the attitude loop.
+
+        A finken with a finite row skips the on-board attitude loop: its four rotors
+        (front-left, front-right, back-right, back-left; :class:`~finken.airframe.Airframe`)
+        give ``thrust_per_unit·u`` each, ``u`` clipped at 0 (50 % throttle is 2.92825 per
+        rotor). Its commands are then ignored. ``None`` gives every finken back to the
+        attitude loop. Recordings keep only the commands.
+        """
+        if outputs is None:
+            self._rotor_outputs[:] = np.nan
+            return
+        outputs = np.asarray(outputs, dtype=float)
+        if outputs.shape != (self.finken_count, 4):
+            raise FinkenError(f"rotor outputs have shape {outputs.shape}; expected ({self.finken_count}, 4)")
+        missing = np.isnan(outputs)
+        if np.any(missing.any(axis=1) != missing.all(axis=1)) or not np.all(np.isfinite(outputs[~missing])):
+            raise FinkenError("each finken's four rotor outputs must be all finite or all NaN (the attitude loop)")
+        self._rotor_outputs[self._slots] = outputs
+
+    @property
+    def rotor_outputs(self) -> np.ndarray:
+        """(n, 4): the rotor outputs given directly, NaN rows where the attitude loop flies."""
+        return self._rotor_outputs[self._slots].copy()
+
     # -------------------------------------------------------------------- loop
     def step(self, n: int = 1) -> None:
         """Advance ``n`` control steps."""
@@ -319,7 +353,7 @@ class Simulation:
         for _ in range(int(n)):
             if self.controller is not None:
                 self.controller(self)
-            self.attitude.apply(world.qpos, world.qvel, self._commands, world.active, world.qfrc)
+            self.attitude.apply(world.qpos, world.qvel, self._commands, world.active, world.qfrc, self._rotor_outputs)
             world.step(self.substeps)
             self.steps += 1
             self._cache.clear()
