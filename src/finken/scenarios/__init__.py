@@ -24,6 +24,8 @@ __all__ = ["REGISTRY", "load", "names"]
 REGISTRY: dict[str, str] = {
     "swarm": "finken.scenarios.swarm:SwarmScenario",
     "landscape": "finken.scenarios.landscape:LandscapeScenario",
+    "vrep": "finken.scenarios.vrep:VrepScenario",
+    "vrep-landscape": "finken.scenarios.vrep:VrepLandscapeScenario",
 }
 
 

@@ -1,0 +1,82 @@
+"""One Lua child script and V-REP 3's call protocol.
+
+Every script has its own Lua state (:class:`~finken.vrep.lua.LuaState`) with the API
+installed (:func:`finken.vrep.api.install`) and ``sim_script_name_suffix`` set to
+its object's suffix. A call sets the globals ``sim_call_type`` and
+``sim_current_script_id`` and runs the *whole* script again, as V-REP did: its
+top-level statements (``require``, function definitions, the ``if sim_call_type ==
+…`` blocks) run on every call, and what the script keeps lives in its globals. The
+first call of a script is always ``sim_childscriptcall_initialization``, followed
+at once by the call that was asked for; ``…_cleanup`` runs only for a script that
+was initialized. A Lua error, or a V-REP call that fails, stops the run with a
+:class:`~finken.vrep.lua.ScriptError` naming the script, its object, the call, the
+simulated time and the script's file and line.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .api import VrepCallError, install
+from .constants import CALL_NAMES, CLEANUP, INITIALIZATION
+from .lua import LuaError, LuaState, ScriptError, error_message
+from .objects import Script
+
+if TYPE_CHECKING:
+    from .controller import VrepController
+
+__all__ = ["ChildScript"]
+
+_RUNNER = """
+local chunk = ...
+return function(call_type, id)
+  sim_call_type = call_type
+  sim_current_script_id = id
+  return chunk()
+end
+"""
+
+
+class ChildScript:
+    """The Lua script ``filename`` (source ``source``) attached to the object of ``record``."""
+
+    def __init__(self, controller: VrepController, record: Script, source: bytes, filename: str, suffix: str) -> None:
+        self.controller = controller
+        self.record = record
+        self.name = filename
+        self.source = controller.objects.objects[record.object].name
+        self.label = f"script {filename} on {self.source}"
+        self.state = LuaState(
+            controller.modules, controller.uniform, controller.randomseed, self._print, controller.api.refuse
+        )
+        install(self.state, controller.api, suffix)
+        self.chunk = self.state.compile(source, filename)
+        self._run = self.state.budgeted(self.state.internal(_RUNNER, self.chunk))
+        self.initialized = False
+        record.lua = self
+
+    def _print(self, text: str) -> None:
+        self.controller.message(text, self.source, kind="print")
+
+    def call(self, call_type: int) -> None:
+        """One call of the protocol (an initialization first if the script has not had one)."""
+        if call_type == CLEANUP and not self.initialized:
+            return
+        if not self.initialized and call_type != INITIALIZATION:
+            self._call(INITIALIZATION)
+        self._call(call_type)
+
+    def _call(self, call_type: int) -> None:
+        controller = self.controller
+        controller.current = self
+        try:
+            self._run(call_type, self.record.handle)
+        except (LuaError, VrepCallError) as error:
+            time = controller.snapshot.time if controller.snapshot is not None else controller.sim.time
+            raise ScriptError(
+                f"{self.label}, {CALL_NAMES[call_type]} at {time:.2f} s: {error_message(error)}"
+            ) from None
+        finally:
+            controller.current = None
+        if call_type == INITIALIZATION:
+            self.initialized = True

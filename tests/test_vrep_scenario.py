@@ -1,0 +1,96 @@
+"""finken run vrep / vrep-landscape: a child script flies the swarm or landscape scene, headless, live, recorded."""
+
+import contextlib
+import io
+
+import numpy as np
+
+from finken.cli import main
+from finken.cli.replay import recorded_scenario
+from finken.episode import Episode
+from finken.recording import load_recording
+from finken.replay import replay_commands
+from finken.scenarios.vrep import VrepScenario
+
+COUNTER = """
+if sim_call_type == sim_childscriptcall_actuation then
+  local t = simGetSimulationTime()
+  if t > 0.24 and t < 0.26 then simAddStatusbarMessage('a quarter second in') end
+  simSetScriptSimulationParameter(sim_handle_self, 'yaw', 20 * t)
+end
+"""
+
+
+def finken(*argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(argv))
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_run_vrep_headless_recorded_and_replayed(tmp_path):
+    script = tmp_path / "turn.lua"
+    script.write_text(COUNTER)
+    out, record = tmp_path / "out", tmp_path / "run.parquet"
+    code, stdout, err = finken("run", "vrep", "--script", str(script), "--headless", "--duration", "1",
+                               "--finkens", "2", "--out", str(out), "--record", str(record))  # fmt: skip
+    assert code == 0, err
+    assert "vrep scene, 2 finkens, seed 0" in stdout and "every finken: turn.lua" in stdout
+    assert "2 status-bar messages" in stdout  # one per finken
+    log = (out / "statusbar.log").read_text()
+    assert log.splitlines() == [
+        "     0.25 s  SimFinken: a quarter second in",
+        "     0.25 s  SimFinken#0: a quarter second in",
+    ]
+    assert (out / "timeseries.csv").exists() and (out / "sse.png").exists()
+    recording = load_recording(record)
+    assert recording.metadata.scene_name == "vrep" and recording.parameters["script"] == str(script)
+    np.testing.assert_allclose(recording.frame(-1).commands[:, 2], 20 * 0.95)
+    scenario = recorded_scenario(recording)
+    assert isinstance(scenario, VrepScenario)
+    replayed = replay_commands(recording)  # the recorded commands reproduce the flight, no Lua needed
+    np.testing.assert_array_equal(replayed.state.positions, recording.frame(-1).positions)
+
+
+def test_the_default_script_is_the_spec_swarm_and_the_live_view_shows_the_status_bar(tmp_path):
+    code, stdout, err = finken("run", "vrep", "--duration", "0.3", "--port", "0", "--out", str(tmp_path / "live"))
+    assert code == 0, err
+    assert "live view at http://127.0.0.1:" in stdout + err and "every finken: swarm_child.lua" in stdout
+    assert (tmp_path / "live" / "statusbar.log").exists()
+    script = tmp_path / "say.lua"
+    script.write_text("simAddStatusbarMessage('hello *there*')")
+    scenario = VrepScenario(script=str(script))
+    episode = Episode(scenario, duration=0.1)
+    episode.run()
+    info = scenario.info(episode)
+    assert info["message"] == "SimFinken#2: hello *there*"
+    assert info["messages"] == 4 * 5  # no `if`: every call says it (initialization, two actuations, two sensings)
+    assert scenario.status(episode.latest, info).endswith(r"status bar: SimFinken\#2: hello \*there\*")
+
+
+def test_bad_scripts_are_one_line_and_exit_2(tmp_path):
+    code, _out, err = finken("run", "vrep", "--script", str(tmp_path / "nothere.lua"), "--headless", "--duration", "1")
+    assert code == 2 and err.strip().startswith("finken: error: --script") and "nothere.lua" in err
+    assert len(err.strip().splitlines()) == 1
+    broken = tmp_path / "broken.lua"
+    broken.write_text("if sim_call_type == sim_childscriptcall_actuation then\n  local x = simGetObjectHandle()\nend")
+    code, _out, err = finken("run", "vrep", "--script", str(broken), "--headless", "--duration", "1",
+                             "--out", str(tmp_path / "o"))  # fmt: skip
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "script broken.lua on SimFinken, actuation at 0.00 s: broken.lua:2: argument #1 must be a string" in err
+    code, _out, err = finken("run", "vrep", "--module-path", str(tmp_path / "none"), "--headless", "--duration", "1")
+    assert code == 2 and "--module-path" in err
+
+
+def test_vrep_landscape_runs_the_search_script_with_floor_cameras(tmp_path):
+    out = tmp_path / "out"
+    code, stdout, err = finken("run", "vrep-landscape", "--preset", "bowl", "--headless", "--duration", "10",
+                               "--out", str(out))  # fmt: skip
+    assert code == 0, err
+    assert "1 searcher(s)" in stdout and "every finken: landscape_child.lua" in stdout
+    assert "reached lightness ≥ 0.95 after 3.50 s" in stdout  # the Lua search finds the bowl's light
+    for name in ("path.png", "summary.json", "statusbar.log"):
+        assert (out / name).exists()
+    code, stdout, err = finken("run", "vrep-landscape", "--headless", "--duration", "0.5", "--searchers", "3",
+                               "--out", str(tmp_path / "three"))  # fmt: skip
+    assert code == 0 and "3 searcher(s)" in stdout, err
