@@ -2,6 +2,7 @@
 
 import contextlib
 import io
+import json
 
 import numpy as np
 
@@ -94,3 +95,16 @@ def test_vrep_landscape_runs_the_search_script_with_floor_cameras(tmp_path):
     code, stdout, err = finken("run", "vrep-landscape", "--headless", "--duration", "0.5", "--searchers", "3",
                                "--out", str(tmp_path / "three"))  # fmt: skip
     assert code == 0 and "3 searcher(s)" in stdout, err
+
+
+def test_vrep_landscape_runs_live(tmp_path):
+    code, stdout, err = finken("run", "vrep-landscape", "--duration", "0.3", "--port", "0", "--out", str(tmp_path))
+    assert code == 0 and "live view at http://127.0.0.1:" in stdout + err, err
+    assert (tmp_path / "statusbar.log").exists() and (tmp_path / "path.png").exists()
+
+
+def test_bench_vrep_prints_json_and_both_fly_the_same(capsys):
+    assert main(["bench", "vrep", "--finkens", "4", "--quick"]) == 0
+    result = json.loads(capsys.readouterr().out)["results"][0]
+    assert result["finkens"] == 4 and result["same_trajectory"] is True
+    assert result["lua_child_scripts"]["real_time_factor"] > 0

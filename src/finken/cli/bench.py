@@ -52,6 +52,12 @@ def _aggregation(args) -> dict:
     return aggregation.run(seeds=args.seeds or 20, duration=30.0 if args.quick else 120.0)
 
 
+def _vrep(args) -> dict:
+    from ..bench import vrep
+
+    return vrep.run(args.finkens or (4, 16, 64, 256), quick=args.quick)
+
+
 def _viewer(args) -> dict:
     from ..bench import viewer
 
@@ -65,6 +71,7 @@ BENCHMARKS = {
     "landscape": _landscape,
     "viewer": _viewer,
     "aggregation": _aggregation,
+    "vrep": _vrep,
 }
 
 

@@ -100,7 +100,7 @@ _KINDS = {
     "plain": "return function(...) return f(flat(...)) end",
     "table": "return function(...) local r = {f(flat(...))} if r[1] == nil then return nil end return r end",
     "two": (
-        "return function(...) local a, b, c, d, e, g = f(flat(...)) "
+        "return function(...) local a, b, c, d, e, g = f(...) "
         "if a == nil then return nil end return {a, b, c}, {d, e, g} end"
     ),
     "proximity": (
@@ -108,7 +108,7 @@ _KINDS = {
         "if r ~= 1 then return r end return r, d, {px, py, pz}, h, {nx, ny, nz} end"
     ),
     "result+table": (
-        "local remove = table.remove return function(...) local r = {f(flat(...))} "
+        "local remove = table.remove return function(...) local r = {f(...)} "
         "if #r < 2 then return r[1] end local result = remove(r, 1) return result, r end"
     ),
     "in place": (
@@ -116,6 +116,12 @@ _KINDS = {
         "if r[2] == nil then return r[1] end for i = 1, #r do m[i] = r[i] end return 1 end"
     ),
 }
+#: The functions that take tables: only their arguments go through ``flat`` (the others skip it).
+TAKES_TABLES = frozenset(
+    ("simSetObjectPosition", "simSetObjectOrientation", "simGetInvertedMatrix", "simInvertMatrix",
+     "simMultiplyMatrices", "simMultiplyVector", "simGetEulerAnglesFromMatrix", "simBuildMatrix",
+     "simCopyPasteObjects", "simPackFloats", "simPackInts", "simPackFloatTable", "simPackInt32Table")
+)  # fmt: skip
 #: Marks a flattened table among a call's arguments (followed by its length and its values).
 TABLE = "\x01finken-table\x01"
 _FLAT = r"""
@@ -144,6 +150,21 @@ return function(...)
   return unpack(out, 1, k)
 end
 """
+
+
+def _arguments(function):
+    """V-REP's argument rules for a function without tables: extra arguments dropped, missing ones nil."""
+    code = function.__code__
+    most = code.co_argcount - 1  # without self
+    required = most - len(function.__defaults__ or ())
+    missing = (None,) * required
+
+    def call(*args: Any) -> Any:
+        if len(args) < required:
+            args = args + missing[len(args) :]
+        return function(*args[:most])
+
+    return call
 
 
 def _unflatten(function):
@@ -275,11 +296,15 @@ def install(state, api: Api, suffix: str) -> None:
     """Put the API, the constants and the guards into a fresh script state."""
     g = state.globals
     flat = state.internal(_FLAT, TABLE)
+    same = state.internal("return function(...) return ... end")
     wrap = {kind: state.internal_function(f"local f, flat = ... {code}") for kind, code in _KINDS.items()}
     for name, kind in FUNCTIONS.items():
-        g[name] = wrap[kind](_unflatten(getattr(api, name)), flat)
+        if name in TAKES_TABLES:
+            g[name] = wrap[kind](_unflatten(getattr(api, name)), flat)
+        else:
+            g[name] = wrap[kind](_arguments(getattr(api, name)), same)
     for name, value in IGNORED.items():
-        g[name] = wrap["plain"](api.ignored(name, value), flat)
+        g[name] = wrap["plain"](api.ignored(name, value), same)
     for name, value in CONSTANTS.items():
         g[name] = value
     g.sim_script_name_suffix = suffix
@@ -313,7 +338,7 @@ class Api:
         place = self._where()
         if (place, self.last_error) not in self._reported:
             self._reported.add((place, self.last_error))
-            self.c.message(f"{place}: {self.last_error} (returned {value}; reported once per place)", "finken")
+            self.c.message(f"{place}: {self.last_error} (returned {value}; reported once per place)", kind="finken")
         return value
 
     def _out(self, x: float) -> float:
@@ -729,7 +754,32 @@ class Api:
             return 0
         return (1, v[0], v[1], v[2], v[3], handles[row][column], v[4], v[5], v[6])
 
+    def _readings(self) -> dict[int, Any]:
+        """Every live proximity sensor's answer this phase, by handle (built once per phase, on arrays)."""
+        snapshot = self.c.snapshot
+        readings = snapshot.cache.get("readings")
+        if readings is None:
+            values, handles = self._proximity_lists()
+            sensors = self.c.sensor_handles(snapshot.ids).tolist()
+            handled = self.c.handled_rows(snapshot.ids).tolist()
+            readings = {}
+            for own, seen, flags, detected in zip(sensors, values, handled, handles, strict=True):
+                for column in range(5):
+                    v = seen[column]
+                    if not flags[column]:
+                        readings[own[column]] = -1
+                    elif v[0] != v[0]:  # NaN: nothing detected
+                        readings[own[column]] = 0
+                    else:
+                        readings[own[column]] = (1, v[0], v[1], v[2], v[3], detected[column], v[4], v[5], v[6])
+            snapshot.cache["readings"] = readings
+        return readings
+
     def simReadProximitySensor(self, handle):
+        if isinstance(handle, int):
+            known = self._readings().get(handle)
+            if known is not None:
+                return known
         found = self._sensor(handle, "simReadProximitySensor", PROXIMITY)
         if found is None:
             return -1
@@ -748,6 +798,7 @@ class Api:
             message = f"Object is not tagged for explicit handling. ({found[0].name})"
             return self._fail("simHandleProximitySensor", message)
         self.c.handle_sensors()
+        self.c.snapshot.cache.pop("readings", None)
         best, best_distance = 0, math.inf
         readings = self.c.snapshot.readings
         rows, columns = np.nonzero(~np.isnan(readings.distances))
@@ -761,6 +812,7 @@ class Api:
 
     def simResetProximitySensor(self, handle):
         number = self._int(handle, "simResetProximitySensor")
+        self.c.snapshot.cache.pop("readings", None)
         if number in (ALL, ALL_EXCEPT_EXPLICIT):
             self.c.reset_sensors(None)
             return 1

@@ -51,12 +51,15 @@ from .api import Api
 from .constants import ACTUATION, CLEANUP, SENSING
 from .lua import ModuleFinder
 from .messages import StatusBar
-from .objects import FINKEN, ROTOR_ORDER, FinkenModel, VrepObjects
+from .objects import FINKEN, FINKEN_PARTS, ROTOR_ORDER, FinkenModel, VrepObjects
 from .script import ChildScript
 from .simparams import MODEL_PARAMETERS, PROPELLER_PARAMETERS, ScriptParameters
 from .snapshot import Snapshot
 
 __all__ = ["SCRIPTS", "VrepController", "VrepOptions"]
+
+#: The proximity sensors' part names, in reading order (front, back, left, right, bottom).
+SENSOR_PARTS = tuple(p.name for p in sorted(FINKEN_PARTS, key=lambda p: p.sensor) if p.sensor >= 0)
 
 #: The child scripts that come with finken (``swarm_child.lua``, ``landscape_child.lua``, ``finken_swarm.lua``).
 SCRIPTS = Path(__file__).parent / "scripts"
@@ -125,6 +128,7 @@ class VrepController:
         self._seen = np.zeros(0, dtype=np.int64)  # finken ids by model index (increasing)
         self._alive = np.zeros(0, dtype=bool)  # by model index: still in the simulation (or pending)
         self._bases = np.zeros(0, dtype=np.int64)  # by model index: the handle of its SimFinken
+        self._sensors = np.zeros((0, 5), dtype=np.int64)  # by model index: its proximity sensors' handles
         self._handled: set[int] = set()
         self._reset: set[tuple[int, object]] = set()
         self._pending: list[FinkenModel] = []
@@ -193,9 +197,10 @@ class VrepController:
         self.messages.add(time, source, text, kind)
 
     def report_once(self, key: str, text: str) -> None:
+        """A note from finken about the running script (its first use of an ignored call, …), once per key."""
         if key not in self._reported:
             self._reported.add(key)
-            self.message(text, "finken", kind="finken")
+            self.message(text, kind="finken")
 
     def current_suffix(self) -> str:
         value = self.current.state.globals.sim_script_name_suffix if self.current is not None else ""
@@ -207,6 +212,22 @@ class VrepController:
 
     def is_handled(self, finken: int, sensor: object) -> bool:
         return finken in self._handled and (finken, sensor) not in self._reset and (finken, None) not in self._reset
+
+    def sensor_handles(self, ids: np.ndarray) -> np.ndarray:
+        """(n, 5) the proximity sensors' handles of finkens ``ids`` (front, back, left, right, bottom)."""
+        return self._sensors[np.searchsorted(self._seen, ids)]
+
+    def handled_rows(self, ids: np.ndarray) -> np.ndarray:
+        """(n, 5) whether each sensor of finkens ``ids`` has been handled (and not reset) since it appeared."""
+        handled = np.isin(ids, np.fromiter(self._handled, dtype=np.int64, count=len(self._handled)))
+        flags = np.repeat(handled[:, None], 5, axis=1)
+        for finken, sensor in self._reset:
+            rows = np.flatnonzero(ids == finken)
+            if sensor is None:
+                flags[rows] = False
+            elif isinstance(sensor, int):
+                flags[rows, sensor] = False
+        return flags
 
     def handle_sensors(self) -> None:
         """``simHandleProximitySensor(sim_handle_all)``: every finken's sensors read the current state."""
@@ -312,6 +333,7 @@ class VrepController:
         self._driven = np.append(self._driven, False)
         model = self.objects.add_finken(finken, name, index, camera=self.options.texture is not None)
         self._bases = np.append(self._bases, model.handle)
+        self._sensors = np.vstack([self._sensors, [[model.handles[name] for name in SENSOR_PARTS]]])
         precision = self.options.precision
         cells = {name: (self._commands, (index, column)) for column, name in enumerate(COMMANDS)}
         # the cells point at the arrays as they are; _grow keeps them valid by growing in place

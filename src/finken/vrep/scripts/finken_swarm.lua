@@ -49,7 +49,7 @@ function prepareConfig(config)
 end
 
 -- A model object of this finken: "SimFinken_sensor_front" means the script's own
--- finken's sensor (V-REP appends the script's suffix), "…#1" another finken's.
+-- finken's sensor (V-REP appends the script's suffix), "...#1" another finken's.
 function getObjectHandle(name, suffix)
   if suffix and suffix ~= "" then name = name .. "#" .. suffix end
   return simGetObjectHandle(name)
@@ -57,9 +57,12 @@ end
 
 -- pitch, roll, yaw in degrees. They are z-y-x angles; V-REP's Euler angles are
 -- x-y-z, and the x-y-z angles of the inverse rotation are the negated z-y-x ones:
--- the world's orientation seen from the finken's base is (roll, -pitch, -yaw).
+-- the orientation of the world (any world-aligned object, the floor) seen from the
+-- finken's base is (roll, -pitch, -yaw).
+local floor = nil
 function getObjectOrientation(base)
-  local angles = simGetEulerAnglesFromMatrix(simGetInvertedMatrix(simGetObjectMatrix(base, -1)))
+  floor = floor or simGetObjectHandle("ResizableFloor_5_25#")
+  local angles = simGetObjectOrientation(floor, base)
   return {pitch = -angles[2] * RADIAN, roll = angles[1] * RADIAN, yaw = -angles[3] * RADIAN}
 end
 

@@ -2,7 +2,7 @@
 -- finken run vrep-landscape --script landscape_child.lua (the default). Written for finken, after
 -- finken/landscape/behaviour.py (SpecSearch): a random walk over the floor camera's lightness that keeps
 -- its direction while the floor gets lighter, flown by PIDs on the target in the finken's own frame.
-require "finken_swarm" -- isDistanceToFloor, areDistancesToWall, newPIDController, getObjectOrientation, …
+require "finken_swarm" -- isDistanceToFloor, areDistancesToWall, newPIDController, getObjectOrientation, ...
 
 local SIDES = {"front", "back", "left", "right"}
 local AXES = {front = {-1, 0, 0}, back = {1, 0, 0}, left = {0, -1, 0}, right = {0, 1, 0}}
