@@ -46,7 +46,8 @@ class VrepFields:
 
     script: str | None = leaf(
         None,
-        "the V-REP child script every finken runs (default: finken's own, see finken.vrep.SCRIPTS)",
+        f"the V-REP child script every finken runs (default: swarm_child.lua or landscape_child.lua in {SCRIPTS}; "
+        "none with --control-script alone)",
         option="--script",
         metavar="CHILD.lua",
     )

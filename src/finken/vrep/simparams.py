@@ -36,8 +36,10 @@ PROPELLER_PARAMETERS: dict[str, Any] = {
     "particleSize": 1.0,
     "particleDensity": 8500.0,
     "particleScatteringAngle": 30.0,
+    "particlesAreVisible": True,
     "particleLifeTime": 0.5,
     "maxParticleCount": 50.0,
+    "simulateParticles": True,
 }
 
 
