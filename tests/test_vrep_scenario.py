@@ -108,3 +108,12 @@ def test_bench_vrep_prints_json_and_both_fly_the_same(capsys):
     result = json.loads(capsys.readouterr().out)["results"][0]
     assert result["finkens"] == 4 and result["same_trajectory"] is True
     assert result["lua_child_scripts"]["real_time_factor"] > 0
+
+
+def test_the_scenarios_keep_their_own_reference_whatever_was_loaded_before():
+    from finken.scenarios import load
+
+    load("finken.scenarios.swarm:SwarmScenario")  # sets SwarmScenario.reference
+    load("finken.scenarios.landscape:LandscapeScenario")
+    assert VrepScenario().reference == "vrep"
+    assert load("vrep-landscape")().reference == "vrep-landscape"

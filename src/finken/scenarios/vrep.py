@@ -59,7 +59,8 @@ class VrepFields:
     )
     module_path: str | None = leaf(
         None,
-        f"folders require() searches, separated by '{os.pathsep}' (default: the scripts' folders)",
+        f"folders require() searches, separated by '{os.pathsep}' (default: the scripts' folders; finken's "
+        "own scripts folder comes last)",
         option="--module-path",
         metavar="DIR",
     )
@@ -88,8 +89,7 @@ def _options(p, default_script: Path, texture=None) -> VrepOptions:
     folders = [f for f in (p.module_path or "").split(os.pathsep) if f]
     if not folders:
         folders = [str(Path(s).resolve().parent) for s in (script, p.control_script) if s is not None]
-        if script is not None and Path(script).resolve().parent != SCRIPTS:
-            folders.append(str(SCRIPTS))  # finken_swarm.lua for a user's own child script
+    folders.append(str(SCRIPTS))  # last: finken's own modules (finken_swarm.lua) for any script
     return VrepOptions(
         script=script,
         control_script=p.control_script,
@@ -167,6 +167,8 @@ class VrepScenario(VrepHooks, SwarmScenario):
     """The swarm scene flown by V-REP 3 child scripts; see the module docs."""
 
     name = "vrep"
+    #: Its own, so that a reference set on SwarmScenario (scenarios.load of module:Class) is not inherited.
+    reference = "vrep"
     description = "the swarm scene flown by V-REP 3 Lua child scripts (finken run vrep --script CHILD.lua)"
     Parameters = VrepParameters
     outputs = (*SwarmScenario.outputs, LOG_NAME)
@@ -211,6 +213,7 @@ class VrepLandscapeScenario(VrepHooks, LandscapeScenario):
     """The landscape scene flown by V-REP 3 child scripts; see the module docs."""
 
     name = "vrep-landscape"
+    reference = "vrep-landscape"
     description = "the landscape scene flown by V-REP 3 Lua child scripts, each finken with a Floor_camera"
     Parameters = VrepLandscapeParameters
     outputs = (*LandscapeScenario.outputs, LOG_NAME)

@@ -166,7 +166,7 @@ class VrepController:
         self.snapshot = None
         self._apply_changes(sim)
 
-    def finish(self, sim=None) -> None:
+    def finish(self) -> None:
         """The end of the simulation: the last sensing, then every script's cleanup call (once)."""
         if self._finished or self.sim is None:
             return
@@ -394,6 +394,12 @@ class VrepController:
             pitch=commands[:, 0], roll=commands[:, 1], yaw=commands[:, 2], throttle=np.clip(commands[:, 3], 0, 100)
         )
         driven = self._driven[index]
+        if driven.any():
+            self.report_once(
+                "rotors",
+                "a script drives its finken's rotors (particleVelocity): recordings keep the commands only, "
+                "so a replay does not reproduce that finken",
+            )
         if driven.any() or np.any(~np.isnan(sim.rotor_outputs)):
             outputs = np.where(driven[:, None], self._rotors[index], np.nan)
             if not np.all(np.isfinite(outputs[driven])):
