@@ -292,8 +292,46 @@ end})
 """
 
 
-def install(state, api: Api, suffix: str) -> None:
-    """Put the API, the constants and the guards into a fresh script state."""
+# What each state keeps of one phase, so that the hot calls need no round trip to Python:
+# the pass's time and the time step (plain values), and every proximity reading of a
+# finken, fetched from Python in one call the first time one of its sensors is read.
+# `begin(generation, now)` starts a phase (the runner calls it before every call); the
+# controller's generation changes with every phase and whenever sensors are handled or
+# reset, so a state never reads an old phase's numbers.
+_PHASE = r"""
+local fetch, slow, handle, reset, dt = ...
+local unpack = unpack
+local generation, now, cache = nil, 0, {}
+local function begin(g, t)
+  now = t
+  if g ~= generation then generation, cache = g, {} end
+end
+local function read(h)
+  local r = cache[h]
+  if r == nil then
+    local flat = {fetch(h)}
+    local i, n = 1, #flat
+    while i < n do
+      local count = flat[i + 1]
+      cache[flat[i]] = {unpack(flat, i + 2, i + 1 + count)}
+      i = i + 2 + count
+    end
+    r = cache[h]
+    if r == nil then return slow(h) end  -- not a live finken's sensor: the full path says why
+  end
+  if r[1] ~= 1 then return r[1] end
+  return 1, r[2], {r[3], r[4], r[5]}, r[6], {r[7], r[8], r[9]}
+end
+return begin, read,
+  function() return now end,
+  function() return dt end,
+  function(...) cache = {} return handle(...) end,
+  function(...) cache = {} return reset(...) end
+"""
+
+
+def install(state, api: Api, suffix: str):
+    """Put the API, the constants and the guards into a fresh script state; returns its ``begin(generation, now)``."""
     g = state.globals
     flat = state.internal(_FLAT, TABLE)
     same = state.internal("return function(...) return ... end")
@@ -308,7 +346,14 @@ def install(state, api: Api, suffix: str) -> None:
     for name, value in CONSTANTS.items():
         g[name] = value
     g.sim_script_name_suffix = suffix
+    begin, read, now, dt, handle, reset = state.internal(
+        _PHASE, api.finken_readings, g.simReadProximitySensor, g.simHandleProximitySensor,
+        g.simResetProximitySensor, api.simGetSimulationTimeStep(),
+    )  # fmt: skip
+    g.simReadProximitySensor, g.simGetSimulationTime, g.simGetSimulationTimeStep = read, now, dt
+    g.simHandleProximitySensor, g.simResetProximitySensor = handle, reset
     state.internal(_GUARDS, api.refuse, state.table(UI_CONSTANT_PREFIXES), api.ui_constant)
+    return begin
 
 
 class Api:
@@ -775,6 +820,25 @@ class Api:
             snapshot.cache["readings"] = readings
         return readings
 
+    def finken_readings(self, handle):
+        """The answers of all five sensors of the finken that owns sensor ``handle``, flat for the Lua cache.
+
+        ``handle, count, values…`` per sensor; nothing if ``handle`` is not a live finken's
+        proximity sensor (the Lua side then takes :meth:`simReadProximitySensor`'s path).
+        """
+        readings = self._readings()
+        if not isinstance(handle, int) or handle not in readings:
+            return ()
+        obj = self.c.objects.objects[handle]
+        out: list[Any] = []
+        for sensor in self.c.sensor_handles(np.array([obj.finken])).tolist()[0]:
+            value = readings[sensor]
+            if isinstance(value, tuple):
+                out += [sensor, 9, *value]
+            else:
+                out += [sensor, 1, value]
+        return tuple(out)
+
     def simReadProximitySensor(self, handle):
         if isinstance(handle, int):
             known = self._readings().get(handle)
@@ -799,6 +863,7 @@ class Api:
             return self._fail("simHandleProximitySensor", message)
         self.c.handle_sensors()
         self.c.snapshot.cache.pop("readings", None)
+        self.c.generation += 1
         best, best_distance = 0, math.inf
         readings = self.c.snapshot.readings
         rows, columns = np.nonzero(~np.isnan(readings.distances))
@@ -813,6 +878,7 @@ class Api:
     def simResetProximitySensor(self, handle):
         number = self._int(handle, "simResetProximitySensor")
         self.c.snapshot.cache.pop("readings", None)
+        self.c.generation += 1
         if number in (ALL, ALL_EXCEPT_EXPLICIT):
             self.c.reset_sensors(None)
             return 1
@@ -1007,6 +1073,11 @@ class Api:
 
     # ------------------------------------------------------------ time, simulation, messages, parameters
     def simGetSimulationTime(self):
+        """(The Lua side answers from the time the runner passes: :meth:`now`.)"""
+        return self.now()
+
+    def now(self) -> float:
+        """The time of the running pass, as the scripts get it."""
         return self._out(self.c.snapshot.time)
 
     def simGetSimulationTimeStep(self):

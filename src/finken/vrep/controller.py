@@ -136,6 +136,8 @@ class VrepController:
         self._sensing_due = False
         self._finished = False
         self._pass_time = 0.0
+        #: Changes with every phase and every sensor handling or reset: the scripts' caches follow it.
+        self.generation = 0
 
     # ------------------------------------------------------------------ the protocol
     def __call__(self, sim) -> None:
@@ -233,6 +235,7 @@ class VrepController:
         """``simHandleProximitySensor(sim_handle_all)``: every finken's sensors read the current state."""
         self._handled.update(self.snapshot.ids.tolist())
         self._reset.clear()
+        self.generation += 1
 
     def reset_sensors(self, which: tuple[int, object] | None) -> None:
         if which is None:
@@ -294,6 +297,7 @@ class VrepController:
 
     def _phase(self, time: float) -> None:
         self.snapshot = Snapshot(self.sim, time, self.options.texture)
+        self.generation += 1
 
     def _sync(self, sim) -> None:
         """Objects and scripts for finkens that appeared since the last call; cleanup for those gone."""

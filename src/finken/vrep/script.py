@@ -28,8 +28,9 @@ if TYPE_CHECKING:
 __all__ = ["ChildScript"]
 
 _RUNNER = """
-local chunk = ...
-return function(call_type, id)
+local chunk, begin = ...
+return function(call_type, id, generation, now)
+  begin(generation, now)
   sim_call_type = call_type
   sim_current_script_id = id
   return chunk()
@@ -49,9 +50,9 @@ class ChildScript:
         self.state = LuaState(
             controller.modules, controller.uniform, controller.randomseed, self._print, controller.api.refuse
         )
-        install(self.state, controller.api, suffix)
+        begin = install(self.state, controller.api, suffix)
         self.chunk = self.state.compile(source, filename)
-        self._run = self.state.budgeted(self.state.internal(_RUNNER, self.chunk))
+        self._run = self.state.budgeted(self.state.internal(_RUNNER, self.chunk, begin))
         self.initialized = False
         record.lua = self
 
@@ -70,7 +71,7 @@ class ChildScript:
         controller = self.controller
         controller.current = self
         try:
-            self._run(call_type, self.record.handle)
+            self._run(call_type, self.record.handle, controller.generation, controller.api.now())
         except (LuaError, VrepCallError) as error:
             time = controller.snapshot.time if controller.snapshot is not None else controller.sim.time
             raise ScriptError(
