@@ -15,6 +15,10 @@ where V-REP had a choice of behaviour the controller's options decide:
 * ``precision="double"`` (default): every number is the simulation's double;
   ``"float32"``: rounded to float32 as V-REP's C side returned it.
 
+Hot calls stay on the Lua side where they can: the time and the time step are
+plain values of the phase, and the first reading of any of a finken's sensors in a
+phase fetches all five of its readings into the state's cache (``_PHASE``).
+
 A function outside the supported set is an error the moment a script reads its
 name (``simCheckCollision is not supported by finken's V-REP layer``), with the
 script's file and line; UI-only calls (:data:`UI_CALLS`) and the remote-API
