@@ -497,8 +497,7 @@ class Api:
         base = self._object(reference, function, 2)
         if base is None:
             return None
-        Rr, tr = invert_pose(*self.pose(base))
-        return Rr @ R, Rr @ t + tr
+        return _relative_pose(*self.pose(base), R, t)
 
     def simGetObjectPosition(self, handle, relative=-1):
         obj = self._object(handle, "simGetObjectPosition")
@@ -835,7 +834,7 @@ class Api:
             return ()
         obj = self.c.objects.objects[handle]
         out: list[Any] = []
-        for sensor in self.c.sensor_handles(np.array([obj.finken])).tolist()[0]:
+        for sensor in self.c.objects.finkens[obj.finken].sensors:
             value = readings[sensor]
             if isinstance(value, tuple):
                 out += [sensor, 9, *value]
@@ -1131,6 +1130,14 @@ class Api:
 
     def simBoolXor32(self, a, b):
         return (self._int(a, "simBoolXor32", 1) ^ self._int(b, "simBoolXor32", 2)) & 0xFFFFFFFF
+
+
+def _relative_pose(Rb, tb, R, t) -> tuple[list[list[float]], list[float]]:
+    """Pose R, t seen from the frame Rb, tb: (Rbᵀ·R, Rbᵀ·(t − tb)), one pose in floats (nested lists)."""
+    b, r = np.asarray(Rb).tolist(), np.asarray(R).tolist()
+    d = [p - q for p, q in zip(np.asarray(t).tolist(), np.asarray(tb).tolist(), strict=True)]
+    rotation = [[b[0][i] * r[0][j] + b[1][i] * r[1][j] + b[2][i] * r[2][j] for j in range(3)] for i in range(3)]
+    return rotation, [b[0][i] * d[0] + b[1][i] * d[1] + b[2][i] * d[2] for i in range(3)]
 
 
 def _inverted(a: list[float]) -> tuple[float, ...]:

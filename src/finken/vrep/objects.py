@@ -150,6 +150,8 @@ class FinkenModel:
     model_script: int = -1
     propeller_scripts: tuple[int, ...] = ()
     camera: int = -1
+    #: Its five proximity sensors' handles in reading order (front, back, left, right, bottom).
+    sensors: tuple[int, ...] = ()
     pending: bool = False  # pasted by a script this call; joins the simulation at its end
     position: np.ndarray | None = None  # a pending copy's position and yaw
     yaw: float = 0.0
@@ -208,7 +210,8 @@ class VrepObjects:
             parent = handles[part.parent] if part.parent is not None else -1
             handles[part.name] = self.add(with_suffix(part.name, suffix), part.type, parent, finken=finken,
                                           part=number).handle  # fmt: skip
-        model = FinkenModel(finken, suffix, index, handles)
+        sensors = tuple(handles[p.name] for p in sorted(FINKEN_PARTS, key=lambda p: p.sensor) if p.sensor >= 0)
+        model = FinkenModel(finken, suffix, index, handles, sensors)
         if camera:
             model.camera = self.add(with_suffix(CAMERA, suffix), VISION, finken=finken, camera=True).handle
         self.finkens[finken] = model
