@@ -7,10 +7,15 @@ interleaved in one run: one with the vectorized Python
 ``swarm_child.lua`` on every finken through the V-REP layer (one Lua state per
 finken, every call of the protocol, ``sensors_at_start`` so both fly the same). The
 two fly the same trajectory bit for bit (``same_trajectory``); the difference is the
-layer's cost, per finken and control step.
+layer's cost, per finken and control step. Each workload is timed by the wall clock
+and by the process's CPU time (the best of the repeats, each): on a machine shared
+with other jobs the wall clock also counts the time others had the CPU, the CPU time
+does not.
 """
 
 from __future__ import annotations
+
+import time
 
 import lupa
 import mujoco
@@ -20,7 +25,7 @@ from ..scene import Scene
 from ..simulation import Simulation
 from ..swarm.behaviour import SwarmBehaviour
 from ..vrep import SCRIPTS, VrepController
-from .core import best_seconds_per_step, grid_positions, rates
+from .core import grid_positions, rates
 
 
 def _world(count: int, controller) -> Simulation:
@@ -40,19 +45,40 @@ def _steps(sim: Simulation, controller=None):
     return run_steps
 
 
+def _best(workloads: dict, steps: int, repeats: int) -> dict:
+    """Best wall and CPU seconds per control step of each workload, repeats interleaved."""
+    for run_steps in workloads.values():
+        run_steps(5)  # warm up (compiled kernels, module loading)
+    best = {name: [np.inf, np.inf] for name in workloads}
+    for _ in range(repeats):
+        for name, run_steps in workloads.items():
+            wall, cpu = time.perf_counter(), time.process_time()
+            run_steps(steps)
+            best[name][0] = min(best[name][0], (time.perf_counter() - wall) / steps)
+            best[name][1] = min(best[name][1], (time.process_time() - cpu) / steps)
+    return best
+
+
 def measure(count: int, steps: int, repeats: int) -> dict:
     python = _world(count, SwarmBehaviour())
     controller = VrepController(script=SCRIPTS / "swarm_child.lua", sensors_at_start=True)
     lua = _world(count, controller)
-    best = best_seconds_per_step({"python": _steps(python), "lua": _steps(lua, controller)}, steps, repeats)
+    best = _best({"python": _steps(python), "lua": _steps(lua, controller)}, steps, repeats)
     dt = python.control_dt
+    (py_wall, py_cpu), (lua_wall, lua_cpu) = best["python"], best["lua"]
     return {
         "finkens": count,
         "control_steps": steps,
-        "python_swarm_behaviour": rates(best["python"], count, dt),
-        "lua_child_scripts": rates(best["lua"], count, dt),
-        "lua_to_python": round(best["lua"] / best["python"], 2),
-        "layer_us_per_finken_step": round((best["lua"] - best["python"]) / count * 1e6, 1),
+        "python_swarm_behaviour": rates(py_wall, count, dt),
+        "lua_child_scripts": rates(lua_wall, count, dt),
+        "lua_to_python": round(lua_wall / py_wall, 2),
+        "layer_us_per_finken_step": round((lua_wall - py_wall) / count * 1e6, 1),
+        "cpu": {
+            "python_real_time_factor": round(dt / py_cpu, 2),
+            "lua_real_time_factor": round(dt / lua_cpu, 2),
+            "lua_to_python": round(lua_cpu / py_cpu, 2),
+            "layer_us_per_finken_step": round((lua_cpu - py_cpu) / count * 1e6, 1),
+        },
         "same_trajectory": bool(np.array_equal(python.state.positions, lua.state.positions)),
     }
 

@@ -313,13 +313,8 @@ end
 local function read(h)
   local r = cache[h]
   if r == nil then
-    local flat = {fetch(h)}
-    local i, n = 1, #flat
-    while i < n do
-      local count = flat[i + 1]
-      cache[flat[i]] = {unpack(flat, i + 2, i + 1 + count)}
-      i = i + 2 + count
-    end
+    local flat = {fetch(h)}  -- a finken's five sensors, 10 numbers each (see Api._blocks)
+    for i = 1, #flat, 10 do cache[flat[i]] = {unpack(flat, i + 1, i + 9)} end
     r = cache[h]
     if r == nil then return slow(h) end  -- not a live finken's sensor: the full path says why
   end
@@ -769,92 +764,71 @@ class Api:
             return None
         return obj, self.c.objects.finkens[obj.finken]
 
-    def _proximity_lists(self) -> tuple[list, list, list, list]:
-        """Every sensor's distance, point and normal (sensor frame) and detected handle, as nested lists.
+    def _blocks(self) -> list[list[float]]:
+        """Every finken's five V-REP readings this phase, one flat row per finken (built once, on arrays).
 
-        Computed once per phase on arrays (:meth:`Snapshot.detections`), so a call only indexes.
+        Per sensor 10 numbers: its handle, the result (1 detected, 0 nothing, -1 not
+        handled), the distance, the point (sensor frame), the detected object's handle,
+        the normal (sensor frame); zeros where there is nothing.
         """
         snapshot = self.c.snapshot
-        cached = snapshot.cache.get("proximity")
-        if cached is None:
+        rows = snapshot.cache.get("blocks")
+        if rows is None:
             readings = snapshot.readings
             points, normals = snapshot.detections()
-            body = np.einsum("nji,nkj->nki", snapshot.rotations, points - snapshot.state.positions[:, None, :])
-            normal = np.einsum("nji,nkj->nki", snapshot.rotations, normals)
-            local = _SENSOR_ROTATIONS  # (5, 3, 3): each sensor's frame in the body
-            values = np.concatenate(
-                [readings.distances[..., None], np.einsum("kji,nkj->nki", local, body),
-                 np.einsum("kji,nkj->nki", local, normal)], axis=-1,
-            )  # fmt: skip
+            R = snapshot.rotations
+            body = np.matmul(points - snapshot.state.positions[:, None, :], R)  # world → body: v·R = Rᵀv
+            normal = np.matmul(normals, R)
+            local = _SENSOR_ROTATIONS[None]  # (1, 5, 3, 3): each sensor's frame in the body
+            n = len(R)
+            blocks = np.zeros((n, 5, 10))
+            blocks[..., 0] = self.c.sensor_handles(snapshot.ids)
+            distance = readings.distances
+            detected = ~np.isnan(distance)
+            blocks[..., 1] = np.where(self.c.handled_rows(snapshot.ids), detected.astype(float), -1.0)
+            blocks[..., 2] = np.where(detected, distance, 0.0)
+            blocks[..., 3:6] = np.where(detected[..., None], np.matmul(body[..., None, :], local)[..., 0, :], 0.0)
+            blocks[..., 6] = self.c.detected_handles(readings.kind, readings.hit_id)
+            blocks[..., 7:10] = np.where(detected[..., None], np.matmul(normal[..., None, :], local)[..., 0, :], 0.0)
             if self.float32:
-                values = values.astype(np.float32)
-            handles = self.c.detected_handles(readings.kind, readings.hit_id)
-            cached = (values.tolist(), handles.tolist())
-            snapshot.cache["proximity"] = cached
-        return cached
+                blocks[..., 2:6] = blocks[..., 2:6].astype(np.float32)
+                blocks[..., 7:10] = blocks[..., 7:10].astype(np.float32)
+            rows = blocks.reshape(n, 50).tolist()
+            snapshot.cache["blocks"] = rows
+        return rows
 
-    def _proximity(self, model: FinkenModel, column: int):
-        """V-REP's reading tuple of one handled sensor (flat: Lua packs the tables)."""
-        values, handles = self._proximity_lists()
-        row = self.c.snapshot.row(model.finken)
-        v = values[row][column]
-        if v[0] != v[0]:  # NaN: nothing detected
-            return 0
-        return (1, v[0], v[1], v[2], v[3], handles[row][column], v[4], v[5], v[6])
+    def _reading(self, row: int, column: int):
+        """V-REP's answer of one sensor: -1, 0, or the tuple (flat: Lua packs the tables)."""
+        b = self._blocks()[row][10 * column : 10 * column + 10]
+        if b[1] != 1:
+            return int(b[1])
+        return (1, b[2], b[3], b[4], b[5], int(b[6]), b[7], b[8], b[9])
 
-    def _readings(self) -> dict[int, Any]:
-        """Every live proximity sensor's answer this phase, by handle (built once per phase, on arrays)."""
-        snapshot = self.c.snapshot
-        readings = snapshot.cache.get("readings")
-        if readings is None:
-            values, handles = self._proximity_lists()
-            sensors = self.c.sensor_handles(snapshot.ids).tolist()
-            handled = self.c.handled_rows(snapshot.ids).tolist()
-            readings = {}
-            for own, seen, flags, detected in zip(sensors, values, handled, handles, strict=True):
-                for column in range(5):
-                    v = seen[column]
-                    if not flags[column]:
-                        readings[own[column]] = -1
-                    elif v[0] != v[0]:  # NaN: nothing detected
-                        readings[own[column]] = 0
-                    else:
-                        readings[own[column]] = (1, v[0], v[1], v[2], v[3], detected[column], v[4], v[5], v[6])
-            snapshot.cache["readings"] = readings
-        return readings
+    def _live_sensor(self, handle) -> tuple[int, int] | None:
+        """(row, column) of a live finken's proximity sensor, or None."""
+        obj = self.c.objects.get(handle) if isinstance(handle, int) else None
+        if obj is None or obj.type != PROXIMITY or obj.finken is None:
+            return None
+        model = self.c.objects.finkens.get(obj.finken)
+        if model is None or model.pending:
+            return None
+        return self.c.snapshot.row(obj.finken), FINKEN_PARTS[obj.part].sensor
 
     def finken_readings(self, handle):
-        """The answers of all five sensors of the finken that owns sensor ``handle``, flat for the Lua cache.
+        """The blocks of all five sensors of the finken that owns sensor ``handle``, for the Lua cache.
 
-        ``handle, count, values…`` per sensor; nothing if ``handle`` is not a live finken's
-        proximity sensor (the Lua side then takes :meth:`simReadProximitySensor`'s path).
+        Nothing if ``handle`` is not a live finken's proximity sensor (the Lua side then
+        takes :meth:`simReadProximitySensor`'s path, which says why).
         """
-        readings = self._readings()
-        if not isinstance(handle, int) or handle not in readings:
-            return ()
-        obj = self.c.objects.objects[handle]
-        out: list[Any] = []
-        for sensor in self.c.objects.finkens[obj.finken].sensors:
-            value = readings[sensor]
-            if isinstance(value, tuple):
-                out += [sensor, 9, *value]
-            else:
-                out += [sensor, 1, value]
-        return tuple(out)
+        found = self._live_sensor(handle)
+        return () if found is None else tuple(self._blocks()[found[0]])
 
     def simReadProximitySensor(self, handle):
-        if isinstance(handle, int):
-            known = self._readings().get(handle)
-            if known is not None:
-                return known
-        found = self._sensor(handle, "simReadProximitySensor", PROXIMITY)
-        if found is None:
-            return -1
-        obj, model = found
-        column = FINKEN_PARTS[obj.part].sensor
-        if model.pending or not self.c.is_handled(model.finken, column):
-            return -1
-        return self._proximity(model, column)
+        live = self._live_sensor(handle)
+        if live is not None:
+            return self._reading(*live)
+        self._sensor(handle, "simReadProximitySensor", PROXIMITY)  # reports what is wrong with the handle
+        return -1  # … or it is the sensor of a finken pasted in this call: not handled yet
 
     def simHandleProximitySensor(self, handle):
         number = self._int(handle, "simHandleProximitySensor")
@@ -865,7 +839,7 @@ class Api:
             message = f"Object is not tagged for explicit handling. ({found[0].name})"
             return self._fail("simHandleProximitySensor", message)
         self.c.handle_sensors()
-        self.c.snapshot.cache.pop("readings", None)
+        self.c.snapshot.cache.pop("blocks", None)
         self.c.generation += 1
         best, best_distance = 0, math.inf
         readings = self.c.snapshot.readings
@@ -873,14 +847,13 @@ class Api:
         if len(rows):
             k = int(np.argmin(readings.distances[rows, columns]))
             row, column = int(rows[k]), int(columns[k])
-            model = self.c.objects.finkens[int(self.c.snapshot.ids[row])]
-            best = self._proximity(model, column)
+            best = self._reading(row, column)
             best_distance = best[1]
         return best if best_distance < math.inf else 0
 
     def simResetProximitySensor(self, handle):
         number = self._int(handle, "simResetProximitySensor")
-        self.c.snapshot.cache.pop("readings", None)
+        self.c.snapshot.cache.pop("blocks", None)
         self.c.generation += 1
         if number in (ALL, ALL_EXCEPT_EXPLICIT):
             self.c.reset_sensors(None)

@@ -105,34 +105,38 @@ def detected_points(
     return points, normals
 
 
+#: The six faces of an axis-aligned box: outward normals (6, 3) and which bound each lies on.
+_FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], dtype=np.float64)
+_FACE_AXIS = np.array([0, 0, 1, 1, 2, 2])
+_FACE_HIGH = np.array([False, True, False, True, False, True])
+
+
 def _wall_points(p, a, d, lo, hi, cos_half, sin_half) -> tuple[np.ndarray, np.ndarray]:
     """Points and normals (k, 3) of k cone (or ray: cos 1) readings on boxes ``lo``–``hi``."""
     k = len(p)
     nearest = np.clip(p, lo, hi)
-    best = p + d[:, None] * _toward(a, _unit(nearest - p), cos_half, sin_half)
+    toward_nearest = _unit(nearest - p)
+    best = p + d[:, None] * _toward(a, toward_nearest, cos_half, sin_half)
     best_normal = _unit(p - nearest)
-    error = np.abs(np.linalg.norm(nearest - p, axis=1) - d)
-    inside = np.sum(_unit(nearest - p) * a, axis=1) >= cos_half * (1.0 - 1e-12)
+    inside = np.sum(toward_nearest * a, axis=1) >= cos_half * (1.0 - 1e-12)
     inside &= cos_half < 1.0  # a ray reaches the box's nearest point only along its axis (the faces below)
-    error = np.where(inside, error, np.inf)
+    error = np.where(inside, np.abs(np.linalg.norm(nearest - p, axis=1) - d), np.inf)
     best = np.where((error <= _MATCH)[:, None], nearest, best)
-    for axis in range(3):
-        for sign, plane in ((-1.0, lo[:, axis]), (1.0, hi[:, axis])):
-            normal = np.zeros((k, 3))
-            normal[:, axis] = sign
-            height = sign * (p[:, axis] - plane)  # the apex's height above this face's plane
-            facing = height > 0
-            direction = _toward(a, np.broadcast_to(-normal, (k, 3)), cos_half, sin_half)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = height / np.sum(direction * -normal, axis=1)
-            candidate = p + t[:, None] * direction
-            others = [j for j in range(3) if j != axis]
-            on_face = np.all(
-                (candidate[:, others] >= lo[:, others] - 1e-9) & (candidate[:, others] <= hi[:, others] + 1e-9), axis=1
-            )
-            miss = np.where(facing & on_face & (t > 0), np.abs(t - d), np.inf)
-            better = (miss <= _MATCH) & (miss < error)
-            error = np.where(better, miss, error)
-            best = np.where(better[:, None], candidate, best)
-            best_normal = np.where(better[:, None], normal, best_normal)
+    # every face at once: (6, k, …)
+    plane = np.where(_FACE_HIGH[:, None], hi[:, _FACE_AXIS].T, lo[:, _FACE_AXIS].T)  # (6, k)
+    sign = _FACE_NORMALS[np.arange(6), _FACE_AXIS][:, None]  # (6, 1)
+    height = sign * (p[:, _FACE_AXIS].T - plane)  # the apex's height above each face's plane
+    inward = np.broadcast_to(-_FACE_NORMALS[:, None, :], (6, k, 3))
+    direction = _toward(np.broadcast_to(a, (6, k, 3)), inward, cos_half, sin_half)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = height / np.sum(direction * inward, axis=-1)
+    candidate = p + t[..., None] * direction  # (6, k, 3)
+    within = (candidate >= lo - 1e-9) & (candidate <= hi + 1e-9)
+    within[np.arange(6), :, _FACE_AXIS] = True  # on the face's own axis it lies on the plane
+    miss = np.where((height > 0) & within.all(axis=-1) & (t > 0), np.abs(t - d), np.inf)
+    face = np.argmin(miss, axis=0)
+    columns = np.arange(k)
+    better = (miss[face, columns] <= _MATCH) & (miss[face, columns] < error)
+    best = np.where(better[:, None], candidate[face, columns], best)
+    best_normal = np.where(better[:, None], _FACE_NORMALS[face], best_normal)
     return best, best_normal
