@@ -11,7 +11,9 @@ from finken.cli.replay import recorded_scenario
 from finken.episode import Episode
 from finken.recording import load_recording
 from finken.replay import replay_commands
+from finken.scenarios import load
 from finken.scenarios.vrep import VrepScenario
+from finken.sensors.models import MB1232
 
 COUNTER = """
 if sim_call_type == sim_childscriptcall_actuation then
@@ -117,3 +119,17 @@ def test_the_scenarios_keep_their_own_reference_whatever_was_loaded_before():
     load("finken.scenarios.landscape:LandscapeScenario")
     assert VrepScenario().reference == "vrep"
     assert load("vrep-landscape")().reference == "vrep-landscape"
+
+
+def test_both_vrep_scenes_take_the_sensor_models(tmp_path):
+    record = tmp_path / "run.parquet"
+    code, _out, err = finken("run", "vrep", "--sensors", "mb1232", "--headless", "--duration", "1",
+                             "--out", str(tmp_path / "swarm"), "--record", str(record))  # fmt: skip
+    assert code == 0, err
+    assert load_recording(record).scene.sensors == MB1232
+    scenario = load("vrep-landscape")({"preset": "bowl", "sensors.preset": "mb1232", "sensors.colour.bits": 6})
+    episode = Episode(scenario, duration=0.2)
+    episode.run()
+    assert episode.sim.scene.sensors.side == MB1232.side and episode.sim.scene.sensors.colour.bits == 6
+    code, _out, err = finken("run", "vrep-landscape", "--set", "sensors.side.noise_sigma=-1", "--headless")
+    assert code == 2 and "sensors.side.noise_sigma" in err and len(err.strip().splitlines()) == 1

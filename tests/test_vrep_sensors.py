@@ -1,13 +1,17 @@
 """What V-REP scripts read: proximity tuples in V-REP's layout, the floor camera, frames and Euler angles."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from finken.floor import FloorTexture
+from finken.scenarios.landscape import landscape_scene
 from finken.scene import Scene
 from finken.sensors.colour import ColourSensor
+from finken.sensors.models import MB1232, ColourModel
+from finken.sensors.proximity import HIT_NONE
 from finken.simulation import Simulation
 from finken.vrep import VrepController
 
@@ -22,8 +26,9 @@ local function reading(name)
     out = {count, values[1], values[2], p[1], p[2], p[3], values[4], n[1], n[2], n[3]}
   end
   local key = simGetObjectName(simGetObjectHandle('SimFinken')) .. ' ' .. name
+  for k, v in ipairs(out) do out[k] = string.format('%.17g', v) end  -- every bit (table.concat keeps 14 digits)
   simSetStringSignal(key, table.concat(out, ' '))
-  if values[4] then simSetStringSignal(key .. ' hit', simGetObjectName(values[4])) end
+  if values[4] and values[4] >= 0 then simSetStringSignal(key .. ' hit', simGetObjectName(values[4])) end
 end
 if sim_call_type == sim_childscriptcall_actuation then
   for _, side in ipairs({'front', 'back', 'left', 'right', 'bottom'}) do reading('SimFinken_sensor_' .. side) end
@@ -191,3 +196,71 @@ def test_the_worlds_euler_angles_seen_from_the_base_are_the_spec_angles_bit_for_
         original = np.array([float(v) for v in controller.signals["string"]["original"].split()])
         close = np.allclose(original, spec, atol=1e-6)
         assert close == original_exact  # finken_util's formula holds for one tilt axis at yaw 0 only
+
+
+# ------------------------------------------------------------ the scene's sensor models
+MAX_RANGE_ECHO = dataclasses.replace(MB1232, side=dataclasses.replace(MB1232.side, no_echo="max_range"))
+
+
+def fly_modelled(tmp_path, source, positions, sensors, steps, texture=None):
+    """``steps`` passes in a scene with sensor models; also the readings the last actuation read."""
+    script = tmp_path / "child.lua"
+    script.write_text(source)
+    controller = VrepController(script=script, texture=texture)
+    # (a room wider than the MB1232's 7.65 m range: the side sonars see no wall from the middle)
+    scene = (
+        Scene(room_size=(20.0, 20.0), sensors=sensors) if texture is None else landscape_scene(texture, sensors=sensors)
+    )
+    sim = Simulation(scene, seed=3, controller=controller)
+    sim.add_finkens(positions)
+    for _ in range(steps):
+        read = sim.sense(), ColourSensor(texture).read(sim) if texture is not None else None
+        sim.step()
+        controller.sense(sim)
+    return sim, controller, read
+
+
+def test_proximity_tuples_carry_the_sensor_models_readings(tmp_path):
+    # MB1232: 1 cm steps, 5 mm noise, 100 ms pings 80 ms late; SimFinken#0 two metres in front
+    _sim, c, (readings, _) = fly_modelled(tmp_path, READ, [(0.0, 0.0, 2.4), (-2.0, 0.0, 2.4)], MB1232, steps=12)
+    assert not np.array_equal(readings.distances, readings.true_distances)  # the model changed the numbers
+    for row, name in enumerate(("SimFinken", "SimFinken#0")):
+        t = tuples(c, name)
+        for column, side in enumerate(("front", "back", "left", "right", "bottom")):
+            reported = readings.distances[row, column]
+            got = t[f"SimFinken_sensor_{side}"]
+            if np.isnan(reported):
+                assert got == [1.0, 0.0], (name, side)  # nothing: V-REP's lone 0
+                continue
+            assert got[:3] == [5.0, 1.0, reported], (name, side)  # the modelled distance, bit for bit
+            assert round(reported * 100) == pytest.approx(reported * 100, abs=1e-9)  # on the 1 cm grid
+            assert np.linalg.norm(got[3:6]) == pytest.approx(reported, abs=1e-12)  # the point at that distance
+    bottom = tuples(c)["SimFinken_sensor_bottom"]
+    assert bottom[2] != readings.true_distances[0, 4] and bottom[2] == pytest.approx(2.4, abs=0.03)
+    assert hit(c, "SimFinken", "front") == "SimFinken#0"  # the ping measured the other finken
+
+
+def test_a_no_echo_read_as_max_range_is_a_detection_at_that_range_of_nothing(tmp_path):
+    _sim, c, (readings, _) = fly_modelled(tmp_path, READ, [(0.0, 0.0, 2.4)], MAX_RANGE_ECHO, steps=12)
+    assert readings.kind[0, 0] == HIT_NONE and readings.distances[0, 0] == 7.65  # what the register holds
+    front = tuples(c)["SimFinken_sensor_front"]
+    assert front[:3] == [5.0, 1.0, 7.65]  # a script sees a distance, as SwarmBehaviour does
+    np.testing.assert_allclose(front[3:6], [0, 0, 7.65], atol=1e-12)  # straight along the sensor's axis
+    assert front[6] == -1 and hit(c, "SimFinken", "front") is None  # no object behind it
+    np.testing.assert_allclose(front[7:10], [0, 0, -1], atol=1e-12)
+
+
+def test_the_floor_camera_reads_the_colour_model(tmp_path):
+    texture = FloorTexture(np.tile(np.linspace(0.0, 1.0, 64), (64, 1)), size=(5.0, 5.0))
+    noisy = dataclasses.replace(MB1232, colour=ColourModel(noise_sigma=0.05, bits=4))
+    source = """
+    if sim_call_type == sim_childscriptcall_actuation then
+      local result, packet = simReadVisionSensor(simGetObjectHandle('Floor_camera'))
+      simSetStringSignal('camera' .. simGetNameSuffix(nil), string.format('%.17g', packet and packet[1] or -1))
+    end
+    """
+    positions = [(-1.5, 0.0, 1.5), (1.0, 0.5, 1.5)]
+    _sim, c, (_, modelled) = fly_modelled(tmp_path, source, positions, noisy, steps=3, texture=texture)
+    got = [float(c.signals["string"][f"camera{suffix}"]) for suffix in ("-1", "0")]
+    assert got == modelled.tolist()  # the colour model's reading, bit for bit
+    assert all(round(v * 15) == pytest.approx(v * 15, abs=1e-9) for v in got)  # 4 bits: sixteen levels

@@ -10,7 +10,10 @@ simulation's generator, in finken order, as SwarmBehaviour's ``rng.random((k, 4)
 The one difference V-REP's protocol makes on purpose: the first actuation reads
 "not handled" (-1), since V-REP handles the sensors only after a step's dynamics;
 ``sensors_at_start`` handles them from the start, as the Python behaviours read them.
+With the scene's sensor models (MB1232) both read the same modelled readings.
 """
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -19,15 +22,16 @@ from finken.episode import run_episode
 from finken.scenarios.swarm import SwarmScenario
 from finken.scenarios.vrep import VrepScenario
 from finken.scene import Scene
+from finken.sensors.models import IDEAL, MB1232
 from finken.simulation import Simulation
 from finken.swarm.behaviour import SwarmArrays, SwarmBehaviour, adjust_parameters, adjust_yaw, get_errors
 from finken.swarm.config import prepare_config
 from finken.vrep import SCRIPTS, VrepController
 
 
-def build(controller, seed, count=4):
+def build(controller, seed, count=4, scene=None):
     """The swarm scene's start: ``count`` finkens by the original placement rule at 2.4 m."""
-    sim = Simulation(Scene(), seed=seed, controller=controller)
+    sim = Simulation(scene or Scene(), seed=seed, controller=controller)
     for _ in range(count):
         x, y, _z = sim.placement_position()
         sim.add_finken((x, y, 2.4))
@@ -45,16 +49,24 @@ class Counting:
         return self.rng.random(size)
 
 
-def lua_swarm(seed, **options):
+def lua_swarm(seed, scene=None, **options):
     controller = VrepController(script=SCRIPTS / "swarm_child.lua", **options)
-    return build(controller, seed), controller
+    return build(controller, seed, scene=scene), controller
 
 
-@pytest.mark.parametrize("seed", [2, 3])
-def test_the_lua_child_script_gives_swarmbehaviours_commands_bit_for_bit(seed):
+MAX_RANGE_ECHO = dataclasses.replace(MB1232, side=dataclasses.replace(MB1232.side, no_echo="max_range"))
+
+
+@pytest.mark.parametrize(
+    ("seed", "sensors"),
+    [(2, IDEAL), (3, IDEAL), (4, MB1232), (5, MAX_RANGE_ECHO)],
+    ids=["2", "3", "mb1232", "max-range"],
+)
+def test_the_lua_child_script_gives_swarmbehaviours_commands_bit_for_bit(seed, sensors):
+    """With sensor models both read the modelled readings (noise, 1 cm steps, 10 Hz pings 80 ms late)."""
     behaviour = SwarmBehaviour()
-    python = build(behaviour, seed)
-    lua, controller = lua_swarm(seed, sensors_at_start=True)
+    python = build(behaviour, seed, scene=Scene(sensors=sensors))
+    lua, controller = lua_swarm(seed, scene=Scene(sensors=sensors), sensors_at_start=True)
     python.rng, lua.rng = Counting(python.rng), Counting(lua.rng)
     turns = 0
     for step in range(300):
@@ -67,6 +79,9 @@ def test_the_lua_child_script_gives_swarmbehaviours_commands_bit_for_bit(seed):
     # the comparison covered yaw turns and random redraws (4 uniforms per redraw, several per finken)
     assert turns >= 1 and python.rng.draws >= 4 * 4 * 5
     assert np.array_equal(python.state.positions, lua.state.positions)
+    readings = lua.sense()
+    modelled = not np.array_equal(readings.distances, readings.true_distances, equal_nan=True)
+    assert modelled == (sensors is not IDEAL)
 
 
 class FirstReadsNotHandled:

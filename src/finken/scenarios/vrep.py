@@ -13,7 +13,9 @@ Both also write ``statusbar.log``: every ``simAddStatusbarMessage`` and ``print`
 the run, with the simulated time and the object whose script wrote it; the live
 view's status line shows the latest. The swarm metrics use the spec's defaults of
 the parameter tree (height, attraction–repulsion), whatever the scripts do; the
-scene has no sliders (a script's numbers are its own).
+scene has no sliders (a script's numbers are its own). The sensor models
+(``--sensors mb1232``, a scene file's ``[sensors]``) apply as in the Python scenes:
+``simReadProximitySensor`` and ``simReadVisionSensor`` return the modelled readings.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from ..errors import FinkenError
 from ..outputs import write_atomically
 from ..parameters import leaf
 from ..scenario import Series, View
+from ..sensors.models import resolve
 from ..simulation import Simulation
 from ..vrep import SCRIPTS, VrepController, VrepOptions
 from .landscape import MAX_SEARCHERS, LandscapeParameters, LandscapeScenario, landscape_scene
@@ -205,6 +208,7 @@ class VrepLandscapeParameters(VrepFields, LandscapeParameters):
     strategy: str = leaf("vrep", "the search is the scripts'", choices=("vrep",))
 
     def check(self) -> None:
+        resolve(self.sensors)
         if self.image is not None and self.preset is not None:
             raise FinkenError("give --image or --preset, not both")
 
@@ -245,7 +249,9 @@ class VrepLandscapeScenario(VrepHooks, LandscapeScenario):
     def build(self, seed: int) -> tuple[Simulation, object]:
         texture = self.texture
         controller = VrepController(_options(self.parameters, LANDSCAPE_SCRIPT, texture))
-        sim = Simulation(landscape_scene(texture, self.parameters.room_margin), seed=seed, controller=controller)
+        p = self.parameters
+        scene = landscape_scene(texture, p.room_margin, resolve(p.sensors))
+        sim = Simulation(scene, seed=seed, controller=controller)
         sim.add_finkens(landscape_starts(sim, texture, self.searchers))
         return sim, controller
 

@@ -18,7 +18,14 @@ on the generatrix nearest to it (:mod:`finken.sensors.geometry`). So:
   matches the reading; normal the face's. Where none matches (the cone meets an
   edge or corner first) the point is ``distance`` along the generatrix toward the
   box's nearest point and the normal points from that nearest point to the apex —
-  the distance stays exact, the direction is then approximate.
+  the distance stays exact, the direction is then approximate;
+* a reading of nothing that is still a number (a sonar model's ``no_echo =
+  "max_range"``: what the real sensor's register holds): ``distance`` along the
+  axis, normal toward the sensor.
+
+With a sensor model (:mod:`finken.sensors.models`) the distance is the modelled one
+(noise, rounding, a ping's latency) and the rules above place it in the direction of
+what the ping measured: the distance is the sensor's, the direction approximate.
 
 All points are at the reported distance from the apex. Shapes: N finkens × 5 sensors.
 """
@@ -27,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_WALL
+from ..sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_NONE, HIT_WALL
 
 __all__ = ["detected_points"]
 
@@ -95,6 +102,11 @@ def detected_points(
         hit = p + d * direction
         points[finken] = hit[finken]
         normals[finken] = _unit(hit - centres)[finken]
+
+    phantom = (kind == HIT_NONE) & ~np.isnan(distance)
+    if phantom.any():
+        points[phantom] = (p + d * axes)[phantom]
+        normals[phantom] = -axes[phantom]
 
     rows, cols = np.nonzero(kind == HIT_WALL)
     if len(rows):

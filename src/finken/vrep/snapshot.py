@@ -2,7 +2,9 @@
 
 A :class:`Snapshot` is taken before each phase (actuation, sensing): the state of
 every finken, its rotation matrix, its parts' frames, the proximity readings with
-their detected points, and the floor camera's lightness. Each is computed for all
+their detected points, and the floor camera's lightness — the readings the scene's
+sensor models report (:mod:`finken.sensors.pipeline`; exact for the ideal sensors),
+the same numbers the Python behaviours read. Each is computed for all
 finkens at once, the first time a script asks for it in the phase; a script's call
 then indexes a row. Rotations come from the simulation's quaternions with the same
 expressions as its pitch, roll and yaw (:func:`finken.frames.rotation_from_quat`),
@@ -18,6 +20,7 @@ from ..floor import FloorTexture
 from ..frames import SENSOR_AXES_BODY, rotation_from_quat
 from ..sensors.colour import ColourSensor, camera_positions
 from ..sensors.proximity import HIT_FINKEN
+from ..simulation import rows_by_id
 from .detection import detected_points
 from .objects import FINKEN_PARTS
 
@@ -92,24 +95,27 @@ class Snapshot:
         """Detected points and surface normals (n, 5, 3), world frame; NaN where nothing is detected."""
         if self._points is None:
             readings, sim = self.readings, self.sim
+            radius = sim.airframe.collision_radius
             axes = np.einsum("nij,kj->nki", self.rotations, SENSOR_AXES_BODY)
             kind = readings.kind
             centres = np.zeros(kind.shape + (3,))
             finken = kind == HIT_FINKEN
             if finken.any():
-                rows = np.array([self.rows[int(i)] for i in readings.hit_id[finken]])
-                centres[finken] = self.state.positions[rows]
+                rows, here = rows_by_id(self.state.ids, readings.hit_id[finken])
+                # a modelled reading's ping may have measured a finken that has left since: straight ahead
+                ahead = self.state.positions[:, None, :] + axes * (readings.distances + radius)[..., None]
+                centres[finken] = np.where(here[:, None], self.state.positions[rows], ahead[finken])
             sensors = sim.sensors
             self._points = detected_points(
                 self.state.positions, axes, readings.distances, kind, np.maximum(readings.hit_id, 0), centres,
-                sensors.walls_lo, sensors.walls_hi, sensors.cos_half, sim.airframe.collision_radius,
+                sensors.walls_lo, sensors.walls_hi, sensors.cos_half, radius,
             )  # fmt: skip
         return self._points
 
     def lightness(self) -> np.ndarray:
-        """(n,) what each finken's floor camera reads (0 black … 1 white)."""
+        """(n,) what each finken's floor camera reads (0 black … 1 white), through the scene's colour model."""
         if self._lightness is None:
-            self._lightness = ColourSensor(self._texture).read_state(self.state)
+            self._lightness = ColourSensor(self._texture).read(self.sim)
         return self._lightness
 
     def camera_positions(self) -> np.ndarray:
