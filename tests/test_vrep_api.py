@@ -319,6 +319,29 @@ def test_copy_paste_a_finken_as_the_original_scenes_did(tmp_path):
     assert np.allclose(sim.state.positions[3], (3, -2, 2.5), atol=0.01)
 
 
+def test_remove_model_takes_a_whole_finken_out_after_its_cleanup(tmp_path):
+    control = """
+    if sim_call_type == sim_childscriptcall_actuation then acts = (acts or 0) + 1 end
+    if sim_call_type == sim_childscriptcall_actuation and acts == 2 then
+      simSetFloatSignal('removed', simRemoveModel(simGetObjectHandle('SimFinken#0')))
+      simSetFloatSignal('still', simGetObjectHandle('SimFinken#0'))  -- gone at the end of the call only
+    end
+    if sim_call_type == sim_childscriptcall_sensing and acts == 3 then
+      simSetFloatSignal('after', simGetObjectHandle('SimFinken#0'))
+      simSetFloatSignal('sensor', simGetObjectHandle('SimFinken_sensor_front#0'))
+    end
+    """
+    sim, c = fly(tmp_path, PROTOCOL, control=control, steps=3)
+    got = signals(c)
+    assert got["removed"] == 12  # SimFinken#0 and its parts: 5 sensors, base, target, 4 rotor respondables
+    assert got["still"] >= 0 and got["after"] == -1 and got["sensor"] == -1
+    assert sim.finken_count == 2 and sim.ids.tolist() == [0, 2]
+    said = [m.text for m in c.messages.messages if m.source == "SimFinken#0"]
+    assert said == ["init 1 0", "act 2 0", "sense 3 0", "act 4 0.05", "clean 5 0.05"]  # its cleanup, then nothing
+    with pytest.raises(ScriptError, match="Wall is not a Finken model: finken removes whole finkens only"):
+        fly(tmp_path, None, control="simRemoveModel(simGetObjectHandle('Wall'))")
+
+
 def test_stop_simulation_ends_the_episode(tmp_path):
     from finken.scenarios.vrep import VrepScenario
 
