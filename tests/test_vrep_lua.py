@@ -96,6 +96,12 @@ def test_an_endless_loop_stops_at_its_line():
         run(lua, "local x = 0\nwhile true do\n  x = x + 1\nend", "loop.lua")
     assert error_message(error.value).startswith("loop.lua:3: the script used up its instruction budget")
     assert run(lua, "return 1") == 1  # the state is usable afterwards
+    # a script that catches the error (pcall) cannot go on: it comes again at its next instruction
+    swallow = "local n = 0\nwhile n < 1000 do\n  n = n + 1\n  pcall(function() while true do end end)\nend\nreturn n"
+    with pytest.raises(LuaError) as error:
+        run(lua, swallow, "swallow.lua")
+    assert "swallow.lua:" in error_message(error.value) and "instruction budget" in error_message(error.value)
+    assert run(lua, "return 2") == 2
 
 
 def test_errors_name_the_file_and_line():

@@ -25,7 +25,8 @@ when ``u < 0.5``. ``math.randomseed`` calls a Python callable instead (the calle
 decides what it means; V-REP's layer ignores it, see :mod:`finken.vrep.api`).
 
 Every call into the state runs under an instruction budget (a count hook that raises
-once it is used up), so an endless loop in a script stops with its line instead of
+once it is used up, and again at every instruction after that, so that ``pcall``
+cannot swallow it), so an endless loop in a script stops with its line instead of
 hanging the simulation; memory is capped by lupa's ``max_memory``.
 """
 
@@ -212,7 +213,12 @@ local function where()
   end
   return nil
 end
-local function exhausted() error("the script used up its instruction budget in one call (an endless loop?)", 2) end
+-- Once used up, the hook fires at every instruction: a script that catches the error
+-- (pcall) gets it again at its next instruction, so the call ends.
+local function exhausted()
+  sethook(exhausted, "", 1)
+  error("the script used up its instruction budget in one call (an endless loop?)", 2)
+end
 local function budget(count) if count then sethook(exhausted, "", count) else sethook() end end
 -- f under the budget: the hook is set and cleared on the Lua side, one call from Python
 local function run(f, count)
@@ -228,7 +234,7 @@ local function compile(source, chunkname)
   if not chunk then error(message, 0) end
   return chunk
 end
-return where, budget, compile, run
+return where, budget, compile, run, sethook
 """
 
 
@@ -262,7 +268,8 @@ class LuaState:
         )
         self.budget = int(budget)
         load = self.runtime.eval("loadstring")
-        self._where, self._budget, self._compile, self._run = load(_HELPERS, INTERNAL)(INTERNAL)
+        helpers = load(_HELPERS, INTERNAL)(INTERNAL)
+        self._where, self._budget, self._compile, self._run, self._sethook = helpers
         load(_SETUP, INTERNAL)(modules.find, uniform, randomseed, output, refuse)
         self.globals = self.runtime.globals()
 
@@ -287,9 +294,17 @@ class LuaState:
         except LuaError as error:
             raise ScriptError(_first_line(error)) from None
 
-    def budgeted(self, function: Any) -> Any:
+    def budgeted(self, function: Any) -> Callable[..., Any]:
         """``function`` wrapped so that each call runs under the instruction budget."""
-        return self._run(function, self.budget)
+        run = self._run(function, self.budget)
+
+        def call(*args: Any) -> Any:
+            try:
+                return run(*args)
+            finally:
+                self._sethook()  # (C, no Lua instruction: clears even an exhausted budget's every-instruction hook)
+
+        return call
 
     def call(self, function: Any, *args: Any) -> Any:
         """Call a Lua function under the instruction budget; Lua errors raise :class:`LuaError`."""
@@ -297,7 +312,7 @@ class LuaState:
         try:
             return function(*args)
         finally:
-            self._budget(None)
+            self._sethook()
 
     def where(self) -> str | None:
         """``file:line`` of the script code running now (the caller of a V-REP function)."""
