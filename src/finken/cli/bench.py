@@ -71,6 +71,12 @@ def _scale(args) -> dict:
     return scale.run(args.finkens or (1000, 3000, 10000, 30000), quick=args.quick, baseline_source=args.baseline)
 
 
+def _vrep(args) -> dict:
+    from ..bench import vrep
+
+    return vrep.run(args.finkens or (4, 16, 64, 256), quick=args.quick)
+
+
 def _sensors(args) -> dict:
     from ..bench import sensors
 
@@ -109,6 +115,7 @@ BENCHMARKS = {
     "viewer": _viewer,
     "aggregation": _aggregation,
     "scale": _scale,
+    "vrep": _vrep,
     "sensors": _sensors,
     "floor": _floor,
     "heuristics": _heuristics,
