@@ -61,7 +61,7 @@ def measure(count: int, calls: int, repeats: int) -> dict:
         for name, sim in sims.items():  # one call each in turn: every workload sees the same load
             start = time.perf_counter()
             for _ in range(calls):
-                sim._cache.clear()  # re-sense the same state
+                sim._readings = None  # re-sense the same state
                 sim.sense()
             times[name].append((time.perf_counter() - start) / calls)
     best = {name: min(values) for name, values in times.items()}
