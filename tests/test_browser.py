@@ -30,7 +30,8 @@ from finken.episode import Episode
 from finken.scenarios.swarm import SwarmScenario
 from finken.viewer.loop import SimulationRunner
 
-CHROMIUM = "/usr/bin/chromium"
+#: Debian's Chromium, or $FINKEN_CHROMIUM (tests/test_hardening.py points it at a missing file).
+CHROMIUM = os.environ.get("FINKEN_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
     "--no-sandbox",
     "--disable-gpu",
