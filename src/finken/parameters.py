@@ -32,6 +32,7 @@ from functools import cache
 from os import PathLike
 from typing import Any, ClassVar
 
+from .checks import INT64_MAX, MAGNITUDE
 from .errors import FinkenError
 
 __all__ = [
@@ -295,6 +296,11 @@ def _as_float(value: Any, key: str, rules: Leaf) -> float:
         raise FinkenError(f"{key} = {format_value(value)} {bound}")
     if rules.maximum is not None and value > rules.maximum:
         raise FinkenError(f"{key} = {format_value(value)} must be at most {format_value(float(rules.maximum))}")
+    if abs(value) > MAGNITUDE:
+        raise FinkenError(
+            f"{key} = {format_value(value)} must be at most {MAGNITUDE:g} in magnitude "
+            "(no quantity of an indoor swarm is larger; such values only overflow the simulation)"
+        )
     return value
 
 
@@ -315,6 +321,8 @@ def _as_int(value: Any, key: str, rules: Leaf) -> int:
     value = int(value)
     if (low is not None and value < low) or (high is not None and value > high):
         raise FinkenError(message)
+    if not -INT64_MAX - 1 <= value <= INT64_MAX:
+        raise FinkenError(f"{key} = {format_value(value)} must be at most {INT64_MAX} in magnitude (an int64)")
     return value
 
 
