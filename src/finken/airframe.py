@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from .checks import real
 from .pid import PIDGains
 
 GRAVITY = 9.81
@@ -51,6 +52,19 @@ class Airframe:
     pitch_pid: PIDGains = field(default_factory=lambda: PIDGains(0.2, 0.01, 1.5))
     roll_pid: PIDGains = field(default_factory=lambda: PIDGains(0.2, 0.01, 1.5))
     yaw_pid: PIDGains = field(default_factory=lambda: PIDGains(0.1, 0.001, 1.9))
+
+    def __post_init__(self) -> None:
+        """Positive sizes and masses, non-negative drag, torque and gains, all finite (a FinkenError)."""
+        for name in ("body_mass", "rotor_offset", "collision_radius", "rotor_radius", "base_per_throttle"):
+            real(name, getattr(self, name), low=0, above=True)
+        for name in ("rotor_mass", "torque_per_unit", "drag"):
+            real(name, getattr(self, name), low=0)
+        for k, size in enumerate(self.body_size):
+            real(f"body_size[{k}]", size, low=0, above=True)
+        for name in ("pitch_pid", "roll_pid", "yaw_pid"):
+            gains = getattr(self, name)
+            for gain in ("p", "i", "d"):
+                real(f"{name}.{gain}", getattr(gains, gain), low=0)
 
     @property
     def mass(self) -> float:

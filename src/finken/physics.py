@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from .airframe import GRAVITY, Airframe
+from .errors import FinkenError
 from .scene import Scene
 
 PARKING_DEPTH = -100.0
@@ -71,6 +72,10 @@ def parking_position(slot: int) -> np.ndarray:
     return np.array([(slot % side) * PARKING_SPACING, (slot // side) * PARKING_SPACING, PARKING_DEPTH])
 
 
+#: MuJoCo's warnings that mean it found the state non-finite or huge and reset the world.
+_DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
 class PhysicsWorld:
     """The MuJoCo model and data, with views of the per-slot state."""
 
@@ -79,6 +84,7 @@ class PhysicsWorld:
         self.airframe = airframe
         self.physics_dt = physics_dt
         self.active = np.zeros(0, dtype=bool)
+        self._diverged = 0  # MuJoCo's count of diverged steps (see step)
         self._compile(capacity)
 
     # ------------------------------------------------------------------ layout
@@ -98,6 +104,7 @@ class PhysicsWorld:
             data.qvel[: 6 * n_old] = old.qvel
             data.qacc_warmstart[: 6 * n_old] = old.qacc_warmstart
         self.model, self.data = model, data
+        self._diverged = 0  # a fresh MjData has no warnings
         self.qpos = data.qpos.reshape(capacity, 7)
         self.qvel = data.qvel.reshape(capacity, 6)
         self.qfrc = data.qfrc_applied.reshape(capacity, 6)
@@ -157,7 +164,17 @@ class PhysicsWorld:
         normal flight and the drag's time constant is ~2 s, so holding them is
         accurate, and MuJoCo runs all substeps in one call.
         """
-        mujoco.mj_step(self.model, self.data, nstep=substeps)
+        try:
+            mujoco.mj_step(self.model, self.data, nstep=substeps)
+        except mujoco.FatalError as error:  # e.g. the contact arena is full
+            raise FinkenError(f"the physics stopped at t = {self.time:.3f} s: {str(error).splitlines()[0]}") from None
+        bad = sum(self.data.warning[int(kind)].number for kind in _DIVERGED)
+        if bad != self._diverged:
+            self._diverged = bad
+            raise FinkenError(
+                f"the physics diverged at t = {self.time:.3f} s: MuJoCo found non-finite or huge accelerations, "
+                "positions or velocities and reset the world (forces beyond what the airframe makes?)"
+            )
 
     @property
     def time(self) -> float:

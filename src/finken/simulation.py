@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .airframe import Airframe, AttitudeController
+from .checks import INT64_MAX, MAGNITUDE, integer, real, reals, show
 from .errors import FinkenError
 from .frames import SENSOR_NAMES, euler_from_quat, quat_from_euler
 from .physics import PhysicsWorld
@@ -28,6 +29,9 @@ PLACEMENT_RANGE = 4
 PLACEMENT_CLEARANCE = 0.4
 PLACEMENT_HEIGHT = 2.5
 HIT_NAMES = {HIT_NONE: None, HIT_FLOOR: "floor", HIT_WALL: "wall", HIT_FINKEN: "finken"}
+#: The commands, their columns and their accepted ranges (angles wrap, so any finite one flies).
+COMMANDS = ("pitch", "roll", "yaw", "throttle")
+THROTTLE_RANGE = (0.0, 100.0)
 
 #: A controller is called once per control step before the airframe acts.
 Controller = Callable[["Simulation"], None]
@@ -150,11 +154,11 @@ class Simulation:
         airframe: Airframe | None = None,
         controller: Controller | None = None,
     ) -> None:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-            raise FinkenError(f"seed = {seed!r} must be an integer")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):  # not even 1.0
+            raise FinkenError(f"seed = {show(seed)} must be an integer from 0 to {INT64_MAX}")
+        seed = integer("seed", seed, low=0, high=INT64_MAX, why="it seeds numpy's generator")
         for key, value in (("control_dt", control_dt), ("physics_dt", physics_dt)):
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
-                raise FinkenError(f"{key} = {value!r} must be a positive number of seconds")
+            real(key, value, low=0, above=True, why="a positive number of seconds")
         substeps = control_dt / physics_dt
         if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
             raise FinkenError(f"control_dt = {control_dt} must be a whole multiple of physics_dt = {physics_dt}")
@@ -185,7 +189,8 @@ class Simulation:
         self._slots = np.zeros(0, dtype=np.int64)
         self._next_id = 0
         self._cache: dict[str, Any] = {}  # state and readings of the current step
-        for placement in self.scene.finkens:
+        for k, placement in enumerate(self.scene.finkens):
+            self._check_clearance(k, placement.position)
             self.add_finken(placement.position, placement.yaw)
 
     # ----------------------------------------------------------------- finkens
@@ -205,20 +210,33 @@ class Simulation:
         """Add a finken at rest and return its id; ``position=None`` uses the original rule."""
         if position is None:
             position = self.placement_position()
-        return int(self.add_finkens([position], [yaw])[0])
+        return int(self.add_finkens([position], [real("yaw", yaw, why="degrees")])[0])
 
     def add_finkens(self, positions: Any, yaws: Any = None) -> np.ndarray:
-        """Add several finkens at once (one model rebuild at most); returns their ids."""
+        """Add several finkens at once (one model rebuild at most); returns their ids.
+
+        Each position must be inside the room (:meth:`Scene.check_position`) and at
+        least one collision radius from every finken and every other new position:
+        finkens piled onto each other make MuJoCo push them apart explosively (or run
+        out of contact memory).
+        """
         radius = self.airframe.collision_radius
+        if isinstance(positions, (str, bytes)) or not hasattr(positions, "__len__"):
+            raise FinkenError(f"positions = {positions!r} must be a list of (x, y, z)")
         positions = [self.scene.check_position(p, radius) for p in positions]
         count = len(positions)
-        yaws = np.zeros(count) if yaws is None else np.asarray(yaws, dtype=float).reshape(count)
-        if not np.all(np.isfinite(yaws)):
-            raise FinkenError(f"yaw = {yaws.tolist()} must be finite")
+        if yaws is None:
+            yaws = np.zeros(count)
+        else:
+            yaws = reals("yaw", yaws, what="numbers (degrees)").reshape(-1)
+            if len(yaws) != count:
+                raise FinkenError(f"yaw has {len(yaws)} values for {count} positions")
+        points = np.array(positions, dtype=float).reshape(count, 3)
+        self._check_overlap(points)
         slots = self.world.free_slots(count)
         self._grow_slot_state()
         quats = quat_from_euler(np.zeros(count), np.zeros(count), yaws)
-        self.world.activate(slots, np.array(positions).reshape(count, 3), quats)
+        self.world.activate(slots, points, quats)
         self.attitude.reset(slots)
         self._commands[slots] = (0.0, 0.0, 0.0, 0.0)
         self._commands[slots, 2] = yaws
@@ -228,6 +246,49 @@ class Simulation:
         self._slots = np.concatenate([self._slots, slots])
         self._cache.clear()
         return ids
+
+    def _check_overlap(self, points: np.ndarray) -> None:
+        """A FinkenError if a new position is within one collision radius of a finken or another new one."""
+        if not len(points):
+            return
+        from scipy.spatial import cKDTree
+
+        radius = self.airframe.collision_radius
+        tree = cKDTree(points)
+        pairs = sorted(tree.query_pairs(radius, output_type="set"))
+        if pairs:
+            a, b = pairs[0]
+            raise FinkenError(
+                f"finken positions {tuple(points[a].tolist())} and {tuple(points[b].tolist())} are "
+                f"{np.linalg.norm(points[a] - points[b]):.3g} m apart: they must be at least {radius:g} m apart "
+                "(one collision radius; finkens inside each other are pushed apart explosively)"
+            )
+        if self.finken_count:
+            distance, row = cKDTree(self.state.positions).query(points, distance_upper_bound=radius)
+            hit = np.flatnonzero(distance < radius)
+            if len(hit):
+                k = int(hit[0])
+                raise FinkenError(
+                    f"finken position {tuple(points[k].tolist())} is {distance[k]:.3g} m from finken "
+                    f"{int(self._ids[row[k]])} at {tuple(np.round(self.state.positions[row[k]], 3).tolist())}: "
+                    f"finkens must be at least {radius:g} m apart (one collision radius; finkens inside each "
+                    "other are pushed apart explosively)"
+                )
+
+    def _check_clearance(self, k: int, position: tuple[float, float, float]) -> None:
+        """A scene's placements must not touch: centres two collision radii apart."""
+        clearance = 2 * self.airframe.collision_radius
+        placed = np.array([p.position for p in self.scene.finkens[:k]]).reshape(-1, 3)
+        if not len(placed):
+            return
+        distance = np.linalg.norm(placed - np.asarray(position), axis=1)
+        j = int(np.argmin(distance))
+        if distance[j] < clearance:
+            raise FinkenError(
+                f"scene finkens[{k}] at {tuple(position)} is {distance[j]:.3g} m from finkens[{j}] at "
+                f"{tuple(placed[j].tolist())}: placed finkens must be at least {clearance:g} m apart "
+                "(two collision radii), or they start inside each other"
+            )
 
     def remove_finken(self, finken_id: int) -> None:
         row = self._row(finken_id)
@@ -308,29 +369,35 @@ class Simulation:
 
         Angles in degrees, throttle in percent (0–100); None leaves one unchanged.
         """
-        for column, (name, value) in enumerate(
-            (("pitch", pitch), ("roll", roll), ("yaw", yaw), ("throttle", throttle))
-        ):
-            if value is None:
-                continue
-            value = np.asarray(value, dtype=float)
-            if value.ndim and value.shape != (self.finken_count,):
-                raise FinkenError(f"{name} has shape {value.shape}; expected a scalar or ({self.finken_count},)")
-            if not np.all(np.isfinite(value)):
-                raise FinkenError(f"{name} commands must be finite")
-            if name == "throttle" and (np.any(value < 0) or np.any(value > 100)):
-                raise FinkenError(f"throttle must be within 0–100 %, got {value.min()}–{value.max()}")
+        checked = []
+        for column, (name, value) in enumerate(zip(COMMANDS, (pitch, roll, yaw, throttle), strict=True)):
+            if value is not None:
+                value = _command(name, value)
+                if value.ndim and value.shape != (self.finken_count,):
+                    raise FinkenError(f"{name} has shape {value.shape}; expected a scalar or ({self.finken_count},)")
+                checked.append((column, value))
+        for column, value in checked:  # all or nothing
             self._commands[self._slots, column] = value
 
     def set_finken_commands(self, finken_id: int, **commands: float | None) -> None:
-        """Set one finken's commands (pitch, roll, yaw, throttle); None leaves one unchanged."""
+        """Set one finken's commands (pitch, roll, yaw, throttle); None leaves one unchanged.
+
+        Validated as :meth:`set_commands` is, all or nothing: a bad value changes no command.
+        """
         slot = self._slots[self._row(finken_id)]
-        for column, name in enumerate(("pitch", "roll", "yaw", "throttle")):
-            value = commands.pop(name, None)
+        unknown = sorted(set(commands) - set(COMMANDS))
+        if unknown:
+            raise FinkenError(f"unknown command {unknown[0]!r}; expected pitch, roll, yaw, throttle")
+        checked = []
+        for column, name in enumerate(COMMANDS):
+            value = commands.get(name)
             if value is not None:
-                self._commands[slot, column] = float(value)
-        if commands:
-            raise FinkenError(f"unknown command {next(iter(commands))!r}; expected pitch, roll, yaw, throttle")
+                value = _command(name, value)
+                if value.ndim:
+                    raise FinkenError(f"{name} = {value.tolist()!r} must be a single number for one finken")
+                checked.append((column, float(value)))
+        for column, value in checked:
+            self._commands[slot, column] = value
 
     @property
     def commands(self) -> np.ndarray:
@@ -340,8 +407,8 @@ class Simulation:
     # -------------------------------------------------------------------- loop
     def step(self, n: int = 1) -> None:
         """Advance ``n`` control steps."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise FinkenError(f"step count n = {n!r} must be a non-negative integer")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= INT64_MAX:
+            raise FinkenError(f"step count n = {show(n)} must be a non-negative integer")
         world = self.world
         for _ in range(int(n)):
             if self.controller is not None:
@@ -388,6 +455,13 @@ class Simulation:
         id_of_slot = np.full(self.world.capacity + 1, -1, dtype=np.int64)
         id_of_slot[self._slots] = self._ids
         return id_of_slot[pairs]
+
+
+def _command(name: str, value: Any) -> np.ndarray:
+    """A command (scalar or array) checked: numbers, finite, throttle in percent, angles within ±1e9°."""
+    low, high = THROTTLE_RANGE if name == "throttle" else (-MAGNITUDE, MAGNITUDE)
+    unit = "percent" if name == "throttle" else "degrees"
+    return reals(name, value, low=low, high=high, what=f"a number ({unit}) or one per finken")
 
 
 def rows_by_id(old_ids: np.ndarray, new_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
