@@ -30,12 +30,18 @@ from typing import Any
 
 import numpy as np
 
+from .checks import real, show
 from .errors import FinkenError
 from .floor import FloorTexture
 from .sensors.models import IDEAL, SensorModels, sensors_from_table
 
 ORIGINAL_ROOM_SIZE = (14.9, 14.75)
 ORIGINAL_FLOOR_SIZE = (15.0, 15.0)
+#: The largest room, wall or floor (m): far beyond any hall, and MuJoCo counts coordinates
+#: above 1e10 as diverged.
+MAX_LENGTH = 1e6
+#: The highest start (m): finkens fly indoors, and their sonars reach a few metres.
+MAX_ALTITUDE = 100.0
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,12 @@ class Scene:
         object.__setattr__(self, "room_size", _pair("room_size", self.room_size))
         object.__setattr__(self, "wall_height", _positive("wall_height", self.wall_height))
         object.__setattr__(self, "wall_thickness", _positive("wall_thickness", self.wall_thickness))
+        for axis, size in zip("xy", self.room_size, strict=True):
+            if size <= self.wall_thickness:
+                raise FinkenError(
+                    f"room_size = {tuple(self.room_size)} leaves no room inside walls of wall_thickness = "
+                    f"{self.wall_thickness:g} m: the {axis} side must be greater than wall_thickness"
+                )
         if self.floor_size is None:
             outer = self.room_size[0] + self.wall_thickness, self.room_size[1] + self.wall_thickness
             object.__setattr__(
@@ -152,39 +164,41 @@ class Scene:
             )
         if p[2] < radius:
             raise FinkenError(f"{what} position {tuple(p.tolist())} is below the floor: z must be ≥ {radius} m")
+        _altitude(what + " position", p)
         return p
 
 
-def _finite(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise FinkenError(f"{key} = {value!r} must be a number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise FinkenError(f"{key} = {value!r} must be finite")
-    return value
+def _altitude(key: str, p: np.ndarray) -> None:
+    if p[2] > MAX_ALTITUDE:
+        raise FinkenError(
+            f"{key} {tuple(p.tolist())} is {p[2]:g} m up: z must be at most {MAX_ALTITUDE:g} m "
+            "(finkens fly indoors; their sonars reach a few metres)"
+        )
 
 
 def _positive(key: str, value: Any) -> float:
-    value = _finite(key, value)
-    if value <= 0:
-        raise FinkenError(f"{key} = {value!r} must be positive")
-    return value
+    return real(key, value, low=0, above=True, high=MAX_LENGTH, why="metres")
 
 
-def _vector(key: str, value: Any, length: int) -> np.ndarray:
+def _vector(key: str, value: Any, length: int, check=None) -> np.ndarray:
+    """``length`` numbers, each through ``check`` (default: a finite coordinate)."""
     try:
+        if isinstance(value, (str, bytes)):
+            raise TypeError
         items = list(value)
     except TypeError:
-        raise FinkenError(f"{key} = {value!r} must be a list of {length} numbers") from None
+        raise FinkenError(f"{key} = {show(value)} must be a list of {length} numbers") from None
     if len(items) != length:
-        raise FinkenError(f"{key} = {value!r} must have {length} numbers")
-    return np.array([_finite(key, v) for v in items])
+        raise FinkenError(f"{key} = {show(value)} must have {length} numbers")
+    return np.array([(check or _coordinate)(key, v) for v in items])
+
+
+def _coordinate(key: str, value: Any) -> float:
+    return real(key, value, why="metres")
 
 
 def _pair(key: str, value: Any) -> tuple[float, float]:
-    x, y = _vector(key, value, 2)
-    if x <= 0 or y <= 0:
-        raise FinkenError(f"{key} = {tuple(value)!r} must be positive")
+    x, y = _vector(key, value, 2, _positive)
     return float(x), float(y)
 
 
@@ -196,5 +210,7 @@ def _placement(key: str, data: Any) -> FinkenPlacement:
         raise FinkenError(f"unknown key {key}.{unknown[0]} (known: position, yaw)")
     if "position" not in data:
         raise FinkenError(f"{key} needs a 'position' = [x, y, z]")
-    position = tuple(float(v) for v in _vector(f"{key}.position", data["position"], 3))
-    return FinkenPlacement(position, _finite(f"{key}.yaw", data.get("yaw", 0.0)))
+    vector = _vector(f"{key}.position", data["position"], 3)
+    _altitude(f"{key}.position", vector)
+    yaw = real(f"{key}.yaw", data.get("yaw", 0.0), why="degrees")
+    return FinkenPlacement(tuple(float(v) for v in vector), yaw)
