@@ -27,8 +27,12 @@ Rules beyond types and finiteness (why each exists):
 
 * ``min <= max`` and ``min <= default <= max`` for pitch, roll, throttle — the
   command is clamped to [min, max] around the default;
-* ``a > 0``, ``b > a``, ``c > 0`` — the desired neighbour distance √(c·ln(b/a)) must
-  exist (the spec: "b, which should be bigger then a");
+* pitch and roll limits within ±90°, throttle limits within 0–100 % — the airframe
+  cannot fly other commands;
+* ``a > 0``, ``b > a``, ``c > 0`` and √(c·ln(b/a)) finite — the desired neighbour
+  distance must exist (the spec: "b, which should be bigger then a");
+* ``height.value`` at most 100 m and every number at most 1e9 in magnitude
+  (:mod:`finken.parameters`) — larger values only overflow the run;
 * both intervals are integers ≥ 1 — they count simulation steps;
 * gains, ranges, factors and weights are ≥ 0 — a negative one turns the behaviour
   inside out (a negative gain is positive feedback, a negative range never matches).
@@ -49,6 +53,7 @@ from ..errors import FinkenError
 from ..parameters import Parameters, Slider, build, format_value, leaf, leaf_keys, load, outside_stacklevel, to_dict
 from ..parameters import with_value as _with_value
 from ..pid import PIDGains
+from ..scene import MAX_ALTITUDE
 
 __all__ = [
     "ALIASES",
@@ -86,7 +91,7 @@ _STEPS = "it counts simulation steps"
 class HeightConfig:
     """Flight height (m) and the band around it in which the finken counts as stable."""
 
-    value: float = leaf(2.4, "flight height (m)", minimum=0)
+    value: float = leaf(2.4, "flight height (m)", minimum=0, maximum=MAX_ALTITUDE)
     stability_range: float = leaf(0.2, "stable within this band around the height (m)", minimum=0)
 
 
@@ -167,6 +172,10 @@ ALIASES: dict[str, dict[str, str]] = {
 }
 
 
+#: What the airframe flies: pitch and roll (degrees), throttle (percent).
+_COMMAND_RANGES = {"pitch": (-90.0, 90.0, "degrees"), "roll": (-90.0, 90.0, "degrees"), "throttle": (0.0, 100.0, "%")}
+
+
 @dataclass(frozen=True)
 class SwarmConfig(Parameters):
     """The whole swarm behaviour configuration; constructing one validates it."""
@@ -186,7 +195,7 @@ class SwarmConfig(Parameters):
     attraction_repulsion: AttractionRepulsionConfig = field(default_factory=AttractionRepulsionConfig)
 
     def check(self) -> None:
-        for name in ("pitch", "roll", "throttle"):
+        for name, (low, high, unit) in _COMMAND_RANGES.items():
             limits: LimitsConfig = getattr(self, name)
             if limits.min > limits.max:
                 raise FinkenError(
@@ -197,11 +206,23 @@ class SwarmConfig(Parameters):
                     f"{name}.default = {format_value(limits.default)} must lie within "
                     f"[min, max] = [{format_value(limits.min)}, {format_value(limits.max)}]"
                 )
+            for part in ("min", "max"):  # the default lies between them
+                value = getattr(limits, part)
+                if not low <= value <= high:
+                    raise FinkenError(
+                        f"{name}.{part} = {format_value(value)} must be within [{low:g}, {high:g}] {unit} "
+                        "(the airframe's range of that command)"
+                    )
         ar = self.attraction_repulsion
         if ar.b <= ar.a:
             raise FinkenError(
                 f"attraction_repulsion.b = {format_value(ar.b)} must be greater than a = {format_value(ar.a)} "
                 "(the desired distance is sqrt(c * ln(b / a)))"
+            )
+        if not math.isfinite(ar.c * math.log(ar.b / ar.a)):
+            raise FinkenError(
+                f"attraction_repulsion: the desired distance sqrt(c * ln(b / a)) is not finite for a = "
+                f"{format_value(ar.a)}, b = {format_value(ar.b)}, c = {format_value(ar.c)} (b / a overflows)"
             )
         total = ar.w_cohesion + ar.w_target
         if not math.isclose(total, 1.0, rel_tol=0.0, abs_tol=1e-9):
