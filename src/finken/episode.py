@@ -21,6 +21,7 @@ is the whole loop in one call.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -28,6 +29,7 @@ from dataclasses import dataclass
 from os import PathLike
 from typing import Any
 
+from .checks import real
 from .errors import FinkenError
 from .metrics import ContactEvents, ContactTracker, MetricLog
 from .parameters import to_dict
@@ -76,11 +78,14 @@ class Episode:
         self._after_step = after_step if after_step is not None else scenario.after_step
         self.total_steps: int | None = None
         if duration is not None:
+            duration = real("duration", duration, low=0, above=True, high=None, why="simulated seconds")
             self.total_steps = int(round(duration / sim.control_dt))
             if self.total_steps < 1:
                 raise FinkenError(f"--duration {duration:g} is shorter than one control step ({sim.control_dt:g} s)")
+            _check_memory(duration, self.total_steps, 1)
         self.duration = duration
-        self.log = MetricLog(capacity=self.total_steps or 1024)
+        # Grown as the run goes (a long run is not paid for up front).
+        self.log = MetricLog(capacity=min(self.total_steps or 1024, PREALLOCATED_STEPS))
         self.contacts = ContactTracker(sim.airframe.collision_radius)
         self.events: ContactEvents | None = None
         self.acted: Acted | None = None
@@ -123,6 +128,8 @@ class Episode:
         self.events = self.contacts.update(sim.contacts(), state.ids, state.positions)
         row = self.scenario.metrics(self)
         self.log.append(row)
+        if len(self.log) == 1 and self.total_steps is not None:
+            _check_memory(self.duration, self.total_steps, len(row))
         self.latest = row
         self._after_step(self)
         while self._pending_adds:
@@ -189,6 +196,27 @@ class Episode:
 
     def summary(self) -> dict[str, Any]:
         return self.scenario.summary(self)
+
+
+#: Steps of the metric log allocated at the start; it doubles when full.
+PREALLOCATED_STEPS = 1 << 16
+
+
+def _machine_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not on every system
+        return None
+
+
+def _check_memory(duration: float, steps: int, columns: int) -> None:
+    """A FinkenError if the metric log of ``steps`` rows of ``columns`` floats cannot fit in this machine."""
+    needed, memory = 8 * steps * columns, _machine_memory()
+    if memory is not None and needed > memory:
+        raise FinkenError(
+            f"duration = {duration:g} s is {steps} control steps; its metric log alone needs "
+            f"{needed / 2**30:,.0f} GiB, more than this machine's memory ({memory / 2**30:,.1f} GiB)"
+        )
 
 
 def run_episode(scenario: Scenario, seed: int = 0, duration: float | None = None, **options: Any) -> Episode:

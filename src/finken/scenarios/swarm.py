@@ -56,6 +56,8 @@ TAKE_OFF = 2.0
 SETTLE = 10.0
 #: SSE/MSE are also averaged over the last seconds of the run.
 TAIL = 10.0
+#: The most finkens ``add_every`` adds after one step (a tiny interval asks for countless).
+MAX_ADDS_PER_STEP = 1000
 CSV_NAME = "timeseries.csv"
 PNG_NAME = "sse.png"
 
@@ -144,19 +146,31 @@ class SwarmScenario(Scenario):
         self._found = None
         self._next_add = self.parameters.add_every
         self._placement_failed = False
+        self._capped = False  # add_every asked for more finkens in one step than are added
 
     def after_step(self, episode) -> None:
         """Every ``add_every`` seconds one finken by the original rule (several below one step)."""
         every, sim = self.parameters.add_every, episode.sim
-        while every is not None and sim.time >= self._next_add - 1e-9 and not episode.at_end:
-            self._next_add += every
-            if self._placement_failed:
-                continue
+        if every is None or episode.at_end or sim.time < self._next_add - 1e-9:
+            return
+        # The finkens due by now, counted rather than stepped through: adding a tiny
+        # ``every`` to the next time one by one is lost to rounding (and never ends).
+        due = math.floor((sim.time + 1e-9 - self._next_add) / every) + 1
+        self._next_add += due * every
+        if due > MAX_ADDS_PER_STEP:
+            if not self._capped:
+                self._capped = True
+                episode.notes.append(
+                    f"--add-every {every:g} s asks for {due:g} finkens a step; at most {MAX_ADDS_PER_STEP} are added"
+                )
+            due = MAX_ADDS_PER_STEP
+        for _ in range(due if not self._placement_failed else 0):
             try:
                 episode.add_finken()
             except FinkenError as error:
                 self._placement_failed = True
                 episode.notes.append(f"stopped adding finkens at {sim.time:.2f} s: {error}")
+                break
 
     # ---------------------------------------------------------------- metrics
     def metrics(self, episode) -> dict[str, float]:
