@@ -58,10 +58,11 @@ def add_shared_arguments(parser: argparse.ArgumentParser, defaults: bool) -> Non
         "or until --duration if given)")  # fmt: skip
     add("--host", default=default("127.0.0.1"),
         help="address the live view listens on (default 127.0.0.1: this machine only)")  # fmt: skip
-    add("--port", type=int, default=default(8080), help="port of the live view (default 8080)")
+    add("--port", type=whole_number(0, 65535), default=default(8080),
+        help="port of the live view (default 8080; 0: any free one)")  # fmt: skip
     add("--duration", type=POSITIVE, default=default(None), metavar="SECONDS",
         help="simulated seconds (default: the scenario's, 120 for swarm and landscape)")  # fmt: skip
-    add("--seed", type=whole_number(), default=default(0), help="random seed (default 0)")
+    add("--seed", type=whole_number(0), default=default(0), help="random seed (default 0)")
     add("--out", metavar="DIR", default=default(None),
         help="output directory (default out/<scenario>-seed<SEED>, the first free one)")  # fmt: skip
     add("--force", action="store_true", default=default(False), help="overwrite existing output files")

@@ -10,6 +10,8 @@ import argparse
 import math
 from collections.abc import Callable
 
+from ..checks import INT64_MAX
+
 
 def _range_rule(low, high, above: bool) -> str:
     if low is not None and high is not None:
@@ -20,15 +22,21 @@ def _range_rule(low, high, above: bool) -> str:
 
 
 def whole_number(low: int | None = None, high: int | None = None) -> Callable[[str], int]:
-    """An argparse type for integers within [low, high] (either bound may be open)."""
+    """An argparse type for integers within [low, high]; an open bound is int64's."""
+    low_bound = -INT64_MAX - 1 if low is None else low
+    high_bound = INT64_MAX if high is None else high
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-        if (low is not None and value < low) or (high is not None and value > high):
-            raise argparse.ArgumentTypeError(f"{text!r} is out of range: {_range_rule(low, high, False)}")
+        if not low_bound <= value <= high_bound:
+            shown = f"{text[:24]}…" if len(text) > 25 else text
+            rule = _range_rule(low, high, False) if low is not None or high is not None else ""
+            if not -INT64_MAX - 1 <= value <= INT64_MAX:
+                rule = f"{rule}{'; it ' if rule else ''}must fit in 64 bits (at most {INT64_MAX})"
+            raise argparse.ArgumentTypeError(f"{shown!r} is out of range: {rule}")
         return value
 
     return parse

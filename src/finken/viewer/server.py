@@ -60,6 +60,7 @@ import numpy as np
 from ..frames import SENSOR_AXES_BODY, rotation_from_quat
 from ..scenario import CRASHED, SETTLING, STABLE, TURNING, Scenario
 from ..sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_WALL
+from .address import check_address
 from .loop import SPEEDS, SimulationRunner, Snapshot
 from .meshes import SIDE_SENSOR_QUATS, cone_mesh, finken_mesh, quat_multiply
 
@@ -200,6 +201,7 @@ class LiveView:
         self._trails = None
         self.frames = 0  # frames drawn (finken updates queued)
         self.draw_seconds = 0.0  # time spent drawing them (this thread)
+        check_address(host, port)  # before viser's thread, which would hang on a bad one
         with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: we print the URL ourselves
             self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
         self._guard()
