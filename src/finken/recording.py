@@ -74,6 +74,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .airframe import Airframe
+from .checks import integer, real
 from .errors import FinkenError
 from .frames import SENSOR_NAMES
 from .pid import PIDGains
@@ -464,18 +465,24 @@ class Recording:
     def scene(self) -> Scene:
         """The recorded room as a :class:`~finken.scene.Scene` (without finkens)."""
         fields = self.metadata.scene
-        return Scene(
-            room_size=tuple(fields["room_size"]),
-            wall_height=fields["wall_height"],
-            wall_thickness=fields["wall_thickness"],
-            floor_size=tuple(fields["floor_size"]),
-            sensors=SensorModels.from_dict(fields["sensors"]) if fields.get("sensors") else IDEAL,
-        )
+        try:
+            return Scene(
+                room_size=tuple(fields["room_size"]),
+                wall_height=fields["wall_height"],
+                wall_thickness=fields["wall_thickness"],
+                floor_size=tuple(fields["floor_size"]),
+                sensors=SensorModels.from_dict(fields["sensors"]) if fields.get("sensors") else IDEAL,
+            )
+        except (ValueError, KeyError, TypeError, AttributeError) as error:  # FinkenError is a ValueError
+            raise FinkenError(f"recording {self.path} has a damaged scene in its metadata: {error}") from None
 
     @cached_property
     def airframe(self) -> Airframe:
         data = self.metadata.airframe
-        return _airframe_from_dict(data) if data else Airframe()
+        try:
+            return _airframe_from_dict(data) if data else Airframe()
+        except (ValueError, KeyError, TypeError) as error:  # FinkenError is a ValueError
+            raise FinkenError(f"recording {self.path} has a damaged airframe in its metadata: {error}") from None
 
     @property
     def parameters(self) -> dict[str, Any] | None:
@@ -538,7 +545,13 @@ def _parse_metadata(kv: dict[bytes, bytes], path: Path) -> RecordingMetadata:
             scene[key]
         control_dt, physics_dt = float(raw["finken.control_dt"]), float(raw["finken.physics_dt"])
         seed = int(raw["finken.seed"])
-    except (ValueError, KeyError, TypeError) as error:
+        for name, value in (("control_dt", control_dt), ("physics_dt", physics_dt)):
+            real(name, value, low=0, above=True, why="seconds")
+        integer("seed", seed, low=0)
+        if not isinstance(scene, dict) or not isinstance(airframe, (dict, type(None))):
+            raise TypeError("the scene and the airframe must be JSON objects")
+        form = int(raw.get("finken.format", "1") or 1)
+    except (ValueError, KeyError, TypeError) as error:  # FinkenError is a ValueError
         raise FinkenError(f"recording {path} has damaged finken metadata: {error}") from None
     return RecordingMetadata(
         version=raw["finken.version"],
@@ -551,7 +564,7 @@ def _parse_metadata(kv: dict[bytes, bytes], path: Path) -> RecordingMetadata:
         physics_dt=physics_dt,
         airframe=airframe,
         status=raw.get("finken.status", "unknown"),
-        format=int(raw.get("finken.format", "1") or 1),
+        format=form,
         raw=raw,
     )
 
@@ -597,4 +610,23 @@ def load_recording(path: str | os.PathLike[str]) -> Recording:
         raise FinkenError(f"recording {path} is damaged or has columns of the wrong type ({error})") from None
     if table.num_rows == 0:
         raise FinkenError(f"recording {path} has no rows")
+    _check_finite(table, path)
     return Recording(table, metadata, path)
+
+
+#: Columns that are finite in every row a Recorder writes (readings may be NaN: nothing detected).
+_FINITE_COLUMNS = tuple(_FLOAT_COLUMNS[:18])
+
+
+def _check_finite(table: pa.Table, path: Path) -> None:
+    """A FinkenError naming the first non-finite time, position, velocity, attitude or command."""
+    for name in _FINITE_COLUMNS:
+        values = table.column(name).to_numpy()
+        bad = ~np.isfinite(values)
+        if np.any(bad):
+            row = int(np.argmax(bad))
+            step, finken_id = table.column("step")[row].as_py(), table.column("id")[row].as_py()
+            raise FinkenError(
+                f"recording {path} has a non-finite {name} ({values[row]}) in step {step} (finken {finken_id}); "
+                "a finken recording never has one, so the file is damaged"
+            )
