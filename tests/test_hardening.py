@@ -165,7 +165,7 @@ def test_overlapping_finkens_in_a_scene_are_refused():
     [
         ({"room_size": [0.05, 0.05]}, r"room_size .* wall_thickness = 0\.1"),
         ({"room_size": [10**400, 5.0]}, r"room_size .* finite number"),
-        ({"room_size": [1e12, 10.0]}, r"room_size = 1e\+12 must be .*at most 1e\+06"),
+        ({"room_size": [1e12, 10.0]}, r"room_size = 1e\+12 must be from 0\.001 to 1e\+06"),
         ({"finkens": [{"position": [0.0, 0.0, 1e9]}]}, r"finkens\[0\]\.position .*at most 100 m"),
         ({"wall_height": 10**400}, r"wall_height .* finite"),
     ],

@@ -40,6 +40,9 @@ ORIGINAL_FLOOR_SIZE = (15.0, 15.0)
 #: The largest room, wall or floor (m): far beyond any hall, and MuJoCo counts coordinates
 #: above 1e10 as diverged.
 MAX_LENGTH = 1e6
+#: The thinnest wall, lowest wall, smallest floor and narrowest free room (m): MuJoCo
+#: cannot build geoms of (nearly) no size.
+MIN_LENGTH = 1e-3
 #: The highest start (m): finkens fly indoors, and their sonars reach a few metres.
 MAX_ALTITUDE = 100.0
 
@@ -69,10 +72,11 @@ class Scene:
         object.__setattr__(self, "wall_height", _positive("wall_height", self.wall_height))
         object.__setattr__(self, "wall_thickness", _positive("wall_thickness", self.wall_thickness))
         for axis, size in zip("xy", self.room_size, strict=True):
-            if size <= self.wall_thickness:
+            if size < self.wall_thickness + MIN_LENGTH:
                 raise FinkenError(
                     f"room_size = {tuple(self.room_size)} leaves no room inside walls of wall_thickness = "
-                    f"{self.wall_thickness:g} m: the {axis} side must be greater than wall_thickness"
+                    f"{self.wall_thickness:g} m: the {axis} side must be greater than wall_thickness "
+                    f"(by at least {MIN_LENGTH:g} m)"
                 )
         if self.floor_size is None:
             outer = self.room_size[0] + self.wall_thickness, self.room_size[1] + self.wall_thickness
@@ -177,7 +181,7 @@ def _altitude(key: str, p: np.ndarray) -> None:
 
 
 def _positive(key: str, value: Any) -> float:
-    return real(key, value, low=0, above=True, high=MAX_LENGTH, why="metres")
+    return real(key, value, low=MIN_LENGTH, high=MAX_LENGTH, why="metres")
 
 
 def _vector(key: str, value: Any, length: int, check=None) -> np.ndarray:
