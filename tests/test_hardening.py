@@ -286,10 +286,13 @@ def test_add_every_far_below_a_step_adds_each_due_finken_once():
 
 def test_a_host_that_is_not_this_machine_is_one_line_not_a_hang(tmp_path):
     start = time.monotonic()
-    result = finken("run", "--duration", "1", "--host", "192.0.2.1", "--out", str(tmp_path / "o"), timeout=90)
+    record = tmp_path / "run.parquet"
+    result = finken("run", "--duration", "1", "--host", "192.0.2.1", "--record", str(record),
+                    "--out", str(tmp_path / "o"), timeout=90)  # fmt: skip
     assert result.returncode == 2, result.stderr
     assert "--host 192.0.2.1" in result.stderr and "Traceback" not in result.stderr
     assert time.monotonic() - start < 60
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # checked before a recording or output began
 
 
 def test_the_live_view_checks_its_address_before_serving():

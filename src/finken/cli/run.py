@@ -246,9 +246,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_live(scenario: Scenario, args: argparse.Namespace, notes: list[str]) -> Episode:
     """Serve the scenario in the live view until Ctrl-C (or ``--duration``); the last episode."""
+    from ..viewer.address import check_address
     from ..viewer.loop import SimulationRunner
     from ..viewer.server import serve
 
+    check_address(args.host, args.port)  # before anything is built or a recording opened
     first = Episode(scenario, args.seed, duration=args.duration, record=args.record, force=args.force)
     runner = SimulationRunner(
         lambda: Episode(scenario, args.seed, duration=args.duration), initial=first, allow_reset=first.recorder is None
