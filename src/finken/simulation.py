@@ -251,11 +251,14 @@ class Simulation:
         """A FinkenError if a new position is within one collision radius of a finken or another new one."""
         if not len(points):
             return
-        from scipy.spatial import cKDTree
-
         radius = self.airframe.collision_radius
-        tree = cKDTree(points)
-        pairs = sorted(tree.query_pairs(radius, output_type="set"))
+        if len(points) <= 16:  # one or a few new finkens (SPACE, a schedule): no tree to build
+            gaps = np.linalg.norm(points[None, :, :] - points[:, None, :], axis=2)
+            pairs = [(int(a), int(b)) for a, b in np.argwhere(np.triu(gaps < radius, k=1))]
+        else:
+            from scipy.spatial import cKDTree  # imported only for big batches: it takes a while
+
+            pairs = sorted(cKDTree(points).query_pairs(radius, output_type="set"))
         if pairs:
             a, b = pairs[0]
             raise FinkenError(
@@ -264,13 +267,21 @@ class Simulation:
                 "(one collision radius; finkens inside each other are pushed apart explosively)"
             )
         if self.finken_count:
-            distance, row = cKDTree(self.state.positions).query(points, distance_upper_bound=radius)
+            others = self.world.qpos[self._slots, :3]
+            if len(points) <= 16:
+                gaps = np.linalg.norm(others[None, :, :] - points[:, None, :], axis=2)
+                row = np.argmin(gaps, axis=1)
+                distance = gaps[np.arange(len(points)), row]
+            else:
+                from scipy.spatial import cKDTree
+
+                distance, row = cKDTree(others).query(points, distance_upper_bound=radius)
             hit = np.flatnonzero(distance < radius)
             if len(hit):
                 k = int(hit[0])
                 raise FinkenError(
                     f"finken position {tuple(points[k].tolist())} is {distance[k]:.3g} m from finken "
-                    f"{int(self._ids[row[k]])} at {tuple(np.round(self.state.positions[row[k]], 3).tolist())}: "
+                    f"{int(self._ids[row[k]])} at {tuple(np.round(others[row[k]], 3).tolist())}: "
                     f"finkens must be at least {radius:g} m apart (one collision radius; finkens inside each "
                     "other are pushed apart explosively)"
                 )
