@@ -27,19 +27,24 @@ def check_address(host: str, port: int) -> None:
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
     except (socket.gaierror, UnicodeError) as error:
         raise FinkenError(f"--host {host} is not a known address or host name ({error})") from None
-    for family, kind, proto, _name, address in infos:
+    failures: list[OSError] = []
+    for family, kind, proto, _name, address in infos:  # e.g. ::1 and 127.0.0.1 for localhost: one will do
         with socket.socket(family, kind, proto) as probe:
             probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             try:
                 probe.bind(address)
             except OSError as error:
                 if error.errno == errno.EADDRINUSE:
-                    continue  # viser takes the next free port
-                if error.errno == errno.EADDRNOTAVAIL:
-                    raise FinkenError(
-                        f"--host {host} is not an address of this machine, so the live view cannot listen there "
-                        "(127.0.0.1: this machine only; 0.0.0.0: every network)"
-                    ) from None
-                raise FinkenError(
-                    f"the live view cannot listen on --host {host} --port {port}: {error.strerror or error}"
-                ) from None
+                    return  # viser takes the next free port
+                failures.append(error)
+            else:
+                return
+    if not failures:
+        raise FinkenError(f"--host {host} has no address to listen on")
+    error = failures[0]
+    if error.errno == errno.EADDRNOTAVAIL:
+        raise FinkenError(
+            f"--host {host} is not an address of this machine, so the live view cannot listen there "
+            "(127.0.0.1: this machine only; 0.0.0.0: every network)"
+        )
+    raise FinkenError(f"the live view cannot listen on --host {host} --port {port}: {error.strerror or error}")
