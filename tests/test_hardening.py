@@ -359,14 +359,16 @@ def test_recordings_with_nan_positions_are_one_error(tmp_path, small_recording):
 
 # ------------------------------------------------------------------ the browser tests' skip
 @pytest.mark.parametrize("ci", ["", "true"])
-def test_browser_tests_skip_with_their_reason_without_chromium_outside_ci(tmp_path, ci):
+@pytest.mark.parametrize("module", ["test_browser.py", "test_vrep_browser.py"])
+def test_browser_tests_skip_with_their_reason_without_chromium_outside_ci(tmp_path, ci, module):
     env = {**os.environ, "FINKEN_CHROMIUM": str(tmp_path / "no-chromium"), "CI": ci}
     result = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rs", str(ROOT / "tests/test_browser.py")],
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rs", str(ROOT / "tests" / module)],
         capture_output=True, text=True, timeout=300, env=env, cwd=ROOT,
     )  # fmt: skip
     if ci:
         assert result.returncode != 0 and "CI=true" in result.stdout
     else:
-        assert result.returncode == 0, result.stdout
-        assert "skipped" in result.stdout and "no-chromium is absent" in result.stdout
+        assert result.returncode in (0, 5), result.stdout  # 5: nothing left to run in this one file
+        assert "error" not in result.stdout.lower()
+        assert "SKIPPED" in result.stdout and "no-chromium is absent (apt-get install chromium)" in result.stdout

@@ -23,7 +23,8 @@ from finken.scenarios.vrep import VrepLandscapeScenario, VrepScenario
 from finken.viewer.loop import SimulationRunner
 from finken.vrep import SCRIPTS
 
-CHROMIUM = "/usr/bin/chromium"
+#: Debian's Chromium, or $FINKEN_CHROMIUM (tests/test_hardening.py points it at a missing file).
+CHROMIUM = os.environ.get("FINKEN_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--no-first-run"]  # fmt: skip
 IN_CI = os.environ.get("CI", "").lower() == "true"

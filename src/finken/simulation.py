@@ -436,12 +436,17 @@ class Simulation:
         if outputs is None:
             self._rotor_outputs[:] = np.nan
             return
-        outputs = np.asarray(outputs, dtype=float)
+        try:
+            outputs = np.asarray(outputs, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise FinkenError(f"rotor outputs = {show(outputs)} must be numbers (or NaN rows)") from None
         if outputs.shape != (self.finken_count, 4):
             raise FinkenError(f"rotor outputs have shape {outputs.shape}; expected ({self.finken_count}, 4)")
         missing = np.isnan(outputs)
         if np.any(missing.any(axis=1) != missing.all(axis=1)) or not np.all(np.isfinite(outputs[~missing])):
             raise FinkenError("each finken's four rotor outputs must be all finite or all NaN (the attitude loop)")
+        if np.any(np.abs(outputs[~missing]) > MAGNITUDE):
+            raise FinkenError(f"rotor outputs must be at most {MAGNITUDE:g} in magnitude")
         self._rotor_outputs[self._slots] = outputs
 
     @property
