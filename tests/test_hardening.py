@@ -260,6 +260,18 @@ def test_a_config_with_an_integer_too_large_is_one_line(tmp_path):
     assert "random_position.update_interval" in result.stderr
 
 
+@pytest.mark.parametrize("where", ["--config", "--scene", "--set"])
+def test_an_integer_of_thousands_of_digits_is_one_line(tmp_path, where):
+    """Python refuses to read integers of more than 4300 digits: TOML files and --set must say so in one line."""
+    digits = "1" + "0" * 5000
+    path = tmp_path / "huge.toml"
+    path.write_text(f"wall_height = {digits}\n" if where == "--scene" else f"height.value = {digits}\n")
+    given = ["--set", f"height.value={digits}"] if where == "--set" else [where, str(path)]
+    result = finken("run", "--headless", "--duration", "1", *given, "--out", str(tmp_path / "o"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and len(result.stderr) < 400, result.stderr
+
+
 def test_whole_number_type_has_int64_bounds():
     parse = whole_number()
     assert parse("12") == 12

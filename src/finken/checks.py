@@ -40,8 +40,10 @@ def show(value: Any) -> str:
         short = f"{value:g}"
         return short if float(short) == value else repr(value)
     if isinstance(value, (numbers.Integral, np.integer)) and not isinstance(value, bool):
-        text = str(int(value))
-        return text if len(text) <= 30 else f"{text[:12]}…({len(text)} digits)"
+        value = int(value)
+        if value.bit_length() > 100:  # str() refuses beyond 4300 digits, and nobody reads 30
+            return f"{'-' if value < 0 else ''}2^{value.bit_length() - 1}…"
+        return str(value)
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "…"
 

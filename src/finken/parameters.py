@@ -32,7 +32,7 @@ from functools import cache
 from os import PathLike
 from typing import Any, ClassVar
 
-from .checks import INT64_MAX, MAGNITUDE
+from .checks import INT64_MAX, MAGNITUDE, show
 from .errors import FinkenError
 
 __all__ = [
@@ -130,7 +130,7 @@ def load(cls: type[Parameters], path: str | PathLike[str], *, base: Parameters |
             data = tomllib.load(file)
     except OSError as error:
         raise FinkenError(f"cannot read {cls.what} file {path}: {error.strerror or error}") from error
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+    except (ValueError, UnicodeDecodeError) as error:  # TOMLDecodeError, or an integer of > 4300 digits
         raise FinkenError(f"{cls.what} file {path} is not valid TOML: {error}") from error
     try:
         return build(cls, data, base=base)
@@ -386,4 +386,4 @@ def format_value(value: Any) -> str:
     """Numbers as a user writes them (1 rather than 1.0, nan); anything else as its repr."""
     if isinstance(value, float):
         return str(int(value)) if value.is_integer() and abs(value) < 1e15 else str(value)
-    return repr(value)
+    return show(value)  # repr, shortened: an integer of thousands of digits has none, a long text is cut

@@ -107,7 +107,7 @@ class Scene:
             raise FinkenError(f"scene file {path} does not exist") from None
         except OSError as error:
             raise FinkenError(f"cannot read scene file {path}: {error.strerror}") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        except (ValueError, UnicodeDecodeError) as error:  # TOMLDecodeError, or an integer of > 4300 digits
             raise FinkenError(f"scene file {path} is not valid TOML: {error}") from None
         try:
             return cls.from_dict(data)

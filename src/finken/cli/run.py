@@ -173,7 +173,7 @@ def _assignment(text: str) -> tuple[str, Any]:
         raise FinkenError(f"--set {text!r} must be KEY=VALUE, e.g. --set attraction_repulsion.a=1.5")
     try:
         return key.strip(), tomllib.loads(f"v = {value.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
+    except ValueError:  # TOMLDecodeError, or an integer of > 4300 digits: the text itself
         return key.strip(), value.strip()
 
 
