@@ -130,6 +130,10 @@ class AttitudeController:
         self.rotors = np.column_stack([r[:, 0], r[:, 1], PITCH_SIGNS, ROLL_SIGNS, SPIN_SIGNS])
         self.integral = np.zeros((capacity, 3))
         self.previous = np.zeros((capacity, 3))
+        a = airframe
+        self._constants = np.array(
+            [a.base_per_throttle, a.thrust_per_unit, a.torque_per_unit, a.drag, a.mass * GRAVITY]
+        )
 
     def resize(self, capacity: int) -> None:
         """Grow the per-slot state, keeping existing slots exactly."""
@@ -162,7 +166,6 @@ class AttitudeController:
         mixer outputs given directly (a behaviour that drives the rotors itself): the
         attitude loop is skipped for it and its PID state left as it is.
         """
-        a = self.airframe
         if rotor_outputs is None:
             rotor_outputs = np.full((len(commands), 4), np.nan)
         _control_step(
@@ -175,11 +178,7 @@ class AttitudeController:
             self.previous,
             self.gains,
             self.rotors,
-            a.base_per_throttle,
-            a.thrust_per_unit,
-            a.torque_per_unit,
-            a.drag,
-            a.mass * GRAVITY,
+            self._constants,
             qfrc,
         )
 
@@ -195,13 +194,16 @@ def _control_step(
     previous,
     gains,
     rotors,
-    base_per_throttle,
-    thrust_per_unit,
-    torque_per_unit,
-    drag,
-    weight,
+    constants,
     qfrc,
 ):  # pragma: no cover - compiled
+    base_per_throttle, thrust_per_unit, torque_per_unit, drag, weight = (
+        constants[0],
+        constants[1],
+        constants[2],
+        constants[3],
+        constants[4],
+    )
     deg = np.pi / 180.0
     for k in range(qpos.shape[0]):
         if not active[k]:

@@ -42,7 +42,7 @@ from ..scenario import SETTLING, STABLE, TURNING, Scenario, Series, View
 from ..scene import Scene
 from ..sensors.models import SensorParameters, resolve
 from ..simulation import Simulation
-from ..swarm.behaviour import SwarmArrays, SwarmBehaviour, detect, mse, sse
+from ..swarm.behaviour import SwarmArrays, SwarmBehaviour, config_numbers, detect_with_sse
 from ..swarm.config import SwarmConfig
 from ..swarm.functions import desired_distance
 
@@ -175,16 +175,18 @@ class SwarmScenario(Scenario):
     # ---------------------------------------------------------------- metrics
     def metrics(self, episode) -> dict[str, float]:
         p, acted, sim = self.parameters, episode.acted, episode.sim
-        self._memory = self._memory.follow(acted.state.ids)
-        self._found = detect(acted.state.orientation, acted.readings.distances, self._memory, p)
+        state, distances = acted.state, acted.readings.distances
+        self._memory = self._memory.follow(state.ids)
+        self._found, sse_value, mse_value = detect_with_sse(
+            state.pitch, state.roll, distances, self._memory, config_numbers(p)
+        )
         self._height_error = p.height.value - self._found.height
-        side = self._memory.detected[:, :4]
         return swarm_row(
             sim.time,
             sim.state.positions,
             episode.events,
-            sse(side, p),
-            mse(side, p),
+            sse_value,
+            mse_value,
             p.height.value,
             sim.sensors.side_range,
             sim.airframe.collision_radius,
