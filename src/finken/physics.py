@@ -284,7 +284,11 @@ class PhysicsWorld:
             culled = self.colliding < self._active_count
         if culled:  # kept in case MuJoCo resets itself mid-step (below)
             mujoco.mj_getState(model, data, self._saved, _STATE)
-        mujoco.mj_step(model, data, substeps)
+        self._clear_resets()
+        try:
+            mujoco.mj_step(model, data, substeps)
+        except mujoco.FatalError as error:  # e.g. the contact arena is full
+            raise FinkenError(f"the physics stopped at t = {self.time:.3f} s: {str(error).splitlines()[0]}") from None
         if culled and data.time <= params[6]:
             # MuJoCo may have found the state unstable and reset it to the model's initial
             # state in the middle of the step (its clock restarts at 0, so it now reads at
@@ -293,7 +297,26 @@ class PhysicsWorld:
             mujoco.mj_setState(model, data, self._saved, _STATE)
             self._set_collisions(np.flatnonzero(self.active), True)
             self.colliding = self._active_count
+            self._clear_resets()  # judged by the step taken again
             mujoco.mj_step(model, data, substeps)
+        if self._resets():
+            raise FinkenError(
+                f"the physics diverged at t = {self.time:.3f} s: MuJoCo found non-finite or huge accelerations, "
+                "positions or velocities and reset the world (forces beyond what the airframe makes?)"
+            )
+
+    def _resets(self) -> int:
+        """How often MuJoCo reset this world's state as unstable since :meth:`_clear_resets`.
+
+        (Its reset clears the counters and then counts 1, so only 0 → something tells.)
+        """
+        warnings = self.data.warning
+        return sum(warnings[w].number for w in _RESETS)
+
+    def _clear_resets(self) -> None:
+        warnings = self.data.warning
+        for w in _RESETS:
+            warnings[w].number = 0
 
     def _params(self, substeps: int) -> np.ndarray:
         """What :func:`finken.broadphase.update` needs to know about a step of ``substeps``."""
