@@ -61,6 +61,12 @@ def _aggregation(args) -> dict:
     return aggregation.run(seeds=args.seeds or 20, duration=30.0 if args.quick else 120.0)
 
 
+def _envs(args) -> dict:
+    from ..bench import envs
+
+    return envs.run(quick=args.quick)
+
+
 def _scale(args) -> dict:
     from pathlib import Path
 
@@ -114,6 +120,7 @@ BENCHMARKS = {
     "landscape": _landscape,
     "viewer": _viewer,
     "aggregation": _aggregation,
+    "envs": _envs,
     "scale": _scale,
     "vrep": _vrep,
     "sensors": _sensors,
