@@ -50,7 +50,6 @@ import io
 import ipaddress
 import logging
 import math
-import numbers
 import threading
 import time
 from typing import Any
@@ -60,6 +59,7 @@ import numpy as np
 from ..frames import SENSOR_AXES_BODY, rotation_from_quat
 from ..scenario import CRASHED, SETTLING, STABLE, TURNING, Scenario
 from ..sensors.proximity import HIT_FINKEN, HIT_FLOOR, HIT_WALL
+from .guard import ConnectionErrorFilter, ProtocolGuard, is_click, number_in, one_of
 from .loop import SPEEDS, SimulationRunner, Snapshot
 from .meshes import SIDE_SENSOR_QUATS, cone_mesh, finken_mesh, quat_multiply
 
@@ -114,49 +114,6 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-class _RateLimitedLog:
-    """At most ``per_second`` log lines a second; the rest are counted and reported."""
-
-    def __init__(self, per_second: int = 20) -> None:
-        self.per_second = per_second
-        self._window = 0.0
-        self._count = 0
-        self._suppressed = 0
-        self._lock = threading.Lock()
-
-    def warning(self, message: str, *args: Any) -> None:
-        with self._lock:
-            now = time.monotonic()
-            if now - self._window >= 1.0:
-                if self._suppressed:
-                    log.warning("finken viewer: %d more messages from browsers were ignored", self._suppressed)
-                self._window, self._count, self._suppressed = now, 0, 0
-            if self._count >= self.per_second:
-                self._suppressed += 1
-                return
-            self._count += 1
-        log.warning(message, *args)
-
-
-class _ConnectionErrorFilter(logging.Filter):
-    """Turns websockets' "connection handler failed" traceback into one log line."""
-
-    def __init__(self, limiter: _RateLimitedLog) -> None:
-        super().__init__()
-        self.limiter = limiter
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        if record.getMessage() == "connection handler failed" and record.exc_info:
-            error = record.exc_info[1]
-            self.limiter.warning(
-                "finken viewer: closed a browser connection that sent a malformed message (%s: %s)",
-                type(error).__name__,
-                str(error)[:200],
-            )
-            return False
-        return True
-
-
 class LiveView:
     """A viser server showing ``runner``; see the module docs. ``start()`` begins drawing."""
 
@@ -187,8 +144,6 @@ class LiveView:
         self.sensors = sensors
         self.title = title
         self.finken_scale = float(finken_scale)
-        self._ignored = _RateLimitedLog()
-        self._inputs: dict[str, Any] = {}  # uuid → validator(value) -> problem or None
         self._stop = threading.Event()
         self._force = threading.Event()
         self._thread: threading.Thread | None = None
@@ -202,7 +157,9 @@ class LiveView:
         self.draw_seconds = 0.0  # time spent drawing them (this thread)
         with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: we print the URL ourselves
             self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
-        self._guard()
+        self._guard = ProtocolGuard(self.server, notice=self._show_notice)
+        self._ignored = self._guard.ignored
+        self._install_guard()
         self.server.gui.configure_theme(
             control_width="large", dark_mode=False, show_logo=False, show_share_button=False
         )
@@ -237,33 +194,9 @@ class LiveView:
         return len(self.server.get_clients())
 
     # --------------------------------------------------------------- the guard
-    def _guard(self) -> None:
-        """Validate browser messages before viser applies them; see the module docs."""
-        from viser import _messages as messages  # the message classes viser dispatches on
-
-        ws = self.server._websock_server  # viser's own message dispatcher (no public hook exists)
-        original = self.server.gui._handle_gui_updates
-        ws.unregister_handler(messages.GuiUpdateMessage, original)
-
-        async def checked_update(client_id: int, message: Any) -> None:
-            problem = self._check_update(message)
-            if problem is None and client_id not in self.server.get_clients():
-                problem = "an update before the browser finished connecting (no camera message yet)"
-            if problem is not None:
-                self._ignored.warning("finken viewer: ignored a message from browser %s: %s", client_id, problem)
-                return
-            await original(client_id, message)
-
-        ws.register_handler(messages.GuiUpdateMessage, checked_update)
-        for refused in (messages.ShareUrlRequest, messages.ShareUrlDisconnect):
-            if refused in ws._incoming_handlers:
-                ws.unregister_handler(refused)
-            ws.register_handler(
-                refused,
-                lambda client_id, message: self._ignored.warning(
-                    "finken viewer: refused a share-tunnel request from browser %s (the view stays local)", client_id
-                ),
-            )
+    def _install_guard(self) -> None:
+        """Every browser message passes :class:`ProtocolGuard` first; handler errors become log lines."""
+        self._guard.install()
 
         def on_error(loop, context: dict) -> None:
             error = context.get("exception")
@@ -272,21 +205,17 @@ class LiveView:
 
         loop = self.server.get_event_loop()
         loop.call_soon_threadsafe(loop.set_exception_handler, on_error)
-        self._connection_filter = _ConnectionErrorFilter(self._ignored)
+        self._connection_filter = ConnectionErrorFilter(self._ignored)
         logging.getLogger("websockets.server").addFilter(self._connection_filter)
 
     def _check_update(self, message: Any) -> str | None:
-        uuid = getattr(message, "uuid", None)
-        updates = getattr(message, "updates", None)
-        if not isinstance(uuid, str) or uuid not in self._inputs:
-            return f"an update for an unknown element {str(uuid)[:40]!r}"
-        if not isinstance(updates, dict) or set(updates) != {"value"}:
-            keys = sorted(map(str, updates)) if isinstance(updates, dict) else type(updates).__name__
-            return f"an update of {keys} (only 'value' may change)"
-        return self._inputs[uuid](updates["value"])
+        return self._guard.check_update(message)
 
-    def _register_input(self, handle: Any, validator) -> None:
-        self._inputs[handle._impl.uuid] = validator  # the element's id in viser's messages
+    def _register_input(self, handle: Any, validator, action: str | None = None) -> None:
+        self._guard.add_input(handle, validator, action=action)
+
+    def _show_notice(self, text: str) -> None:
+        self._notice.content = text
 
     # ------------------------------------------------------------------ scene
     def _build_scene(self, snapshot: Snapshot) -> None:
@@ -434,11 +363,11 @@ class LiveView:
         if not getattr(self.runner, "allow_reset", True):
             self._reset_button.disabled = True
             self._reset_button.hint = "off for this run: a recording cannot start again"
-        for handle in (self._add_button, self._pause_button, self._reset_button):
-            self._register_input(handle, _is_click)
-        self._register_input(self._speed, _one_of(options))
-        self._register_input(self._sensor_mode, _one_of(SENSOR_MODES))
-        self._register_input(self._scale, _number_in(1.0, 5.0))
+        for handle, action in ((self._add_button, "add"), (self._pause_button, "pause"), (self._reset_button, "reset")):
+            self._register_input(handle, is_click, action)
+        self._register_input(self._speed, one_of(options))
+        self._register_input(self._sensor_mode, one_of(SENSOR_MODES))
+        self._register_input(self._scale, number_in(1.0, 5.0))
         self._add_button.on_click(lambda event: self._command(self.runner.add_finken))
         self._time = None
         if hasattr(self.runner, "seek"):  # a replay: a time slider instead of adding finkens
@@ -447,7 +376,7 @@ class LiveView:
             end = max(float(self.runner.duration), dt)
             with gui.add_folder("Replay", order=self._status.order + 0.5):
                 self._time = gui.add_slider("Time (s)", 0.0, end, dt, 0.0)
-            self._register_input(self._time, _number_in(0.0, end))
+            self._register_input(self._time, number_in(0.0, end))
             self._time.on_update(self._on_time)
             self._last_time_sync = -math.inf
         self._pause_button.on_click(lambda event: self._command(self.runner.toggle_pause))
@@ -459,10 +388,14 @@ class LiveView:
         if self._time is None and not scenario.add_refusal:
             add = gui.add_command("Add finken", description=f"by the {scenario.name} scenario's rule", hotkey="space")
             add.on_trigger(lambda event: self._command(self.runner.add_finken))
+            self._guard.add_command(add, "add")
         pause = gui.add_command("Pause / resume", hotkey="P")
         pause.on_trigger(lambda event: self._command(self.runner.toggle_pause))
+        self._guard.add_command(pause, "pause")
         if getattr(self.runner, "allow_reset", True):
-            gui.add_command("Reset").on_trigger(lambda event: self._command(self.runner.reset))
+            reset = gui.add_command("Reset")
+            reset.on_trigger(lambda event: self._command(self.runner.reset))
+            self._guard.add_command(reset, "reset")
 
         self._sliders: dict[str, Any] = {}
         tunable = scenario.sliders() if self.runner.parameters is not None else {}
@@ -475,7 +408,7 @@ class LiveView:
                     value = self.runner.parameter(key)
                     low, high = min(rule.low, value), max(rule.high, value)
                     slider = gui.add_slider(label, low, high, rule.step, value, hint=f"{scenario.name} parameter {key}")
-                    self._register_input(slider, _number_in(low, high))
+                    self._register_input(slider, number_in(low, high))
                     slider.on_update(self._slider_callback(key, slider))
                     self._sliders[key] = slider
         legend = " · ".join(
@@ -734,33 +667,6 @@ def texture_image(lightness: np.ndarray, side: int = TEXTURE_SIDE) -> np.ndarray
         values = padded.reshape(H // fy, fy, W // fx, fx).mean(axis=(1, 3))
     grey = np.clip(np.round(values * 255.0), 0, 255).astype(np.uint8)
     return np.repeat(grey[:, :, None], 3, axis=2)
-
-
-# -------------------------------------------------------------- validators
-def _is_click(value: Any) -> str | None:
-    return None if value is True else f"a button value {value!r} (a click is true)"
-
-
-def _one_of(options):
-    options = tuple(options)
-
-    def check(value: Any) -> str | None:
-        if not isinstance(value, str) or value not in options:
-            return f"{str(value)[:40]!r} is not one of the options"
-        return None
-
-    return check
-
-
-def _number_in(low: float, high: float):
-    def check(value: Any) -> str | None:
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            return f"a slider value {str(value)[:40]!r} that is not a number"
-        if not math.isfinite(float(value)) or not low <= float(value) <= high:
-            return f"a slider value {value!r} outside [{low:g}, {high:g}]"
-        return None
-
-    return check
 
 
 def serve(
