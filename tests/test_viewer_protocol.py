@@ -123,6 +123,19 @@ def live(request):
 
 
 # ------------------------------------------------------------------ the allowlist
+def test_token_bucket_gives_a_burst_then_the_rate():
+    from finken.viewer.guard import TokenBucket
+
+    now = [0.0]
+    bucket = TokenBucket(3, 2.0, clock=lambda: now[0])
+    assert [bucket.take() for _ in range(4)] == [True, True, True, False]
+    assert bucket.wait() == pytest.approx(0.5)
+    now[0] = 0.5
+    assert bucket.take() and not bucket.take()
+    now[0] = 100.0  # refills up to the burst, no more
+    assert sum(bucket.take() for _ in range(10)) == 3
+
+
 def test_an_upload_aimed_at_a_slider_is_dropped_and_the_slider_keeps_working(live, caplog):
     """viser's file-upload messages with a slider's id once made its value a blob for good."""
     caplog.set_level("INFO", logger="finken.viewer")
@@ -324,20 +337,23 @@ def test_any_message_over_the_cap_closes_its_connection(live):
 
 # ------------------------------------------------------------------ floods of clicks
 def test_a_flood_of_add_clicks_is_rate_limited_and_the_simulation_keeps_up(live, caplog):
-    """Thousands of Add clicks (button and SPACE command) in a burst: at most the documented number join."""
-    from finken.viewer.guard import CLICK_RATES
+    """Thousands of Add clicks (button and SPACE command, three browsers) in a burst: at most the documented
+    number join (burst + rate × time, over all browsers together)."""
+    from finken.viewer.guard import CLICK_RATES, MAX_MESSAGES_PER_SECOND
 
     caplog.set_level("INFO", logger="finken.viewer")
     runner, view = live
     burst, rate = CLICK_RATES["add"]
     button, command = view._add_button._impl.uuid, command_uuid(view, "Add finken")
-    with RawBrowser(view) as browser:
+    browsers = [RawBrowser(view) for _ in range(3)]
+    per_browser = (MAX_MESSAGES_PER_SECOND - 10) // 2  # under the per-connection budget: the click rate decides
+    try:
         t0, wall0 = runner.sim.time, time.monotonic()
         status0 = view._status.content
-        for _ in range(2000):
-            browser.send(type="GuiUpdateMessage", uuid=button, updates={"value": True})
-            browser.send(type="CommandTriggerMessage", uuid=command)
-        sent = time.monotonic()
+        for browser in browsers:
+            for _ in range(per_browser):
+                browser.send(type="GuiUpdateMessage", uuid=button, updates={"value": True})
+                browser.send(type="CommandTriggerMessage", uuid=command)
         time.sleep(1.5)
         elapsed = time.monotonic() - wall0
         count = runner.latest().finken_count
@@ -347,11 +363,34 @@ def test_a_flood_of_add_clicks_is_rate_limited_and_the_simulation_keeps_up(live,
         assert rate_sim > 0.6, f"simulated time ran at {rate_sim:.2f}× real time during the flood"
         status1 = view._status.content
         assert status1 != status0 and "**finkens** " in status1
-        # the status line keeps up: it shows the simulated time of the last second
+        # the status line keeps up: it shows the simulated time of the last half second
         shown = float(status1.split("**sim time** ")[1].split(" s")[0])
         assert shown >= runner.sim.time - 0.5
-    assert sent - wall0 < 10.0
+        assert all(browser.ws.close_code is None for browser in browsers)  # nobody was cut off
+    finally:
+        for browser in browsers:
+            browser.close()
     assert any("Add clicks" in line for line in ignored_lines(caplog))
+
+
+def test_a_connection_over_the_message_budget_is_closed_and_the_others_go_on(live, caplog):
+    from finken.viewer.guard import MAX_MESSAGES_PER_SECOND
+
+    caplog.set_level("INFO", logger="finken.viewer")
+    runner, view = live
+    with RawBrowser(view) as calm, RawBrowser(view) as flooder:
+        try:
+            for _ in range(3 * MAX_MESSAGES_PER_SECOND):
+                flooder.send(**CAMERA)
+        except ConnectionClosed:
+            pass
+        assert wait_until(lambda: flooder.ws.close_code == 1008, timeout=5.0)
+        assert any("more than 1000 messages in a second" in line for line in ignored_lines(caplog))
+        calm.send(type="GuiUpdateMessage", uuid=view._scale._impl.uuid, updates={"value": 3.5})
+        assert wait_until(lambda: view.finken_scale == 3.5)
+        assert calm.ws.close_code is None
+    t = runner.sim.time
+    assert wait_until(lambda: runner.sim.time > t + 0.2) and runner.error is None
 
 
 def test_a_flood_of_reset_clicks_builds_at_most_the_documented_number_of_episodes(live):
@@ -360,10 +399,11 @@ def test_a_flood_of_reset_clicks_builds_at_most_the_documented_number_of_episode
     runner, view = live
     burst, rate = CLICK_RATES["reset"]
     builds = len(runner.builds)
-    with RawBrowser(view) as browser:
+    with RawBrowser(view) as one, RawBrowser(view) as two:
         wall0 = time.monotonic()
-        for _ in range(1000):
-            browser.send(type="GuiUpdateMessage", uuid=view._reset_button._impl.uuid, updates={"value": True})
+        for browser in (one, two):
+            for _ in range(900):
+                browser.send(type="GuiUpdateMessage", uuid=view._reset_button._impl.uuid, updates={"value": True})
         time.sleep(1.5)
         elapsed = time.monotonic() - wall0
         resets = len(runner.builds) - builds
@@ -387,10 +427,10 @@ def test_a_flood_of_slider_values_is_coalesced_and_the_last_one_wins(live):
     runner.set_parameter = counted
     burst, rate = VALUE_RATE
     values = [round(0.5 + 0.0005 * k, 4) for k in range(1000)]
-    with RawBrowser(view) as browser:
+    with RawBrowser(view) as one, RawBrowser(view) as two:
         wall0 = time.monotonic()
-        for value in values:
-            browser.send(type="GuiUpdateMessage", uuid=slider._impl.uuid, updates={"value": value})
+        for k, value in enumerate(values):  # two browsers dragging the same slider
+            (one, two)[k % 2].send(type="GuiUpdateMessage", uuid=slider._impl.uuid, updates={"value": value})
         assert wait_until(lambda: runner.parameter("attraction_repulsion.a") == values[-1], timeout=5.0)
         elapsed = time.monotonic() - wall0
     assert slider.value == values[-1]

@@ -18,7 +18,8 @@ largest message is :data:`MAX_MESSAGE_BYTES`; websockets closes a connection who
 message is larger (code 1009) from the frame's header, before reading its body, so
 nothing upload-like is ever held.
 
-Floods: clicks (a button or its command) pass a token bucket per action,
+Floods: a connection that sends more than :data:`MAX_MESSAGES_PER_SECOND` messages in
+a second is closed (code 1008, one log line). Clicks (a button or its command) pass a token bucket per action,
 :data:`CLICK_RATES` — a burst, then a steady rate, over all browsers together; the
 clicks beyond are dropped and counted in a log line and the page's notice. Values
 (sliders, dropdowns) pass a bucket per control, :data:`VALUE_RATE`; the values beyond
@@ -45,6 +46,9 @@ MAX_MESSAGE_BYTES = 64 * 1024
 CLICK_RATES: dict[str, tuple[int, float]] = {"add": (5, 5.0), "pause": (5, 5.0), "reset": (1, 1.0)}
 #: Value updates per control: (burst, then per second); the newest beyond waits for a token.
 VALUE_RATE: tuple[int, float] = (10, 20.0)
+#: Messages one connection may send in a second; a connection that sends more is closed (1008).
+#: A page sends tens a second (its camera and controls are throttled).
+MAX_MESSAGES_PER_SECOND = 1000
 #: Log lines about dropped messages, at most this many a second (the rest are counted).
 LOG_LINES_PER_SECOND = 20
 #: The message types the live view takes; everything else is dropped.
@@ -54,6 +58,7 @@ REFUSED = {"ShareUrlRequest": "a share-tunnel request", "ShareUrlDisconnect": "a
 LARGEST_IMAGE_SIDE = 16384
 LARGEST_COORDINATE = 1e9
 CLOSE_MESSAGE_TOO_BIG = 1009
+CLOSE_POLICY_VIOLATION = 1008
 
 Validator = Callable[[Any], "str | None"]
 
@@ -140,6 +145,7 @@ class ProtocolGuard:
         self._timers: set[str] = set()
         self._client_dispatch: dict[int, Callable] = {}
         self._connections: dict[int, Any] = {}
+        self._budgets: dict[int, list[float]] = {}  # client → [window start, messages in it]
         self._ws = server._websock_server  # viser's dispatcher: no public hook exists
         self._dispatch = self._ws._handle_incoming_message
         self._loop = server.get_event_loop()
@@ -187,6 +193,7 @@ class ProtocolGuard:
             else:  # pragma: no cover - older websockets
                 protocol.max_size = MAX_MESSAGE_BYTES
             self._connections[client_id] = socket
+        self._budgets[client_id] = [time.monotonic(), 0]
         # the connection's own handlers (its camera) run only for a message the guard let pass
         self._client_dispatch[client_id] = connection._handle_incoming_message
         connection._handle_incoming_message = _nothing
@@ -194,6 +201,7 @@ class ProtocolGuard:
     def _on_disconnect(self, connection: Any) -> None:
         client_id = connection.client_id
         self._client_dispatch.pop(client_id, None)
+        self._budgets.pop(client_id, None)
         socket = self._connections.pop(client_id, None)
         sent = getattr(getattr(socket, "protocol", None), "close_sent", None)  # what the server closed it with
         if getattr(sent, "code", None) == CLOSE_MESSAGE_TOO_BIG:
@@ -204,6 +212,8 @@ class ProtocolGuard:
             )
 
     async def _on_message(self, client_id: int, message: Any) -> None:
+        if not self._within_budget(client_id):
+            return
         name = type(message).__name__
         if name not in ACCEPTED:
             what = REFUSED.get(name)
@@ -248,6 +258,29 @@ class ProtocolGuard:
         if uuid not in self._timers:
             self._timers.add(uuid)
             self._loop.call_later(control.bucket.wait(), self._release, uuid)
+
+    def _within_budget(self, client_id: int) -> bool:
+        """Count the message; past :data:`MAX_MESSAGES_PER_SECOND` the connection is closed."""
+        budget = self._budgets.get(client_id)
+        if budget is None:  # in flight when its connection closed
+            return False
+        now = time.monotonic()
+        if now - budget[0] >= 1.0:
+            budget[0], budget[1] = now, 0
+        budget[1] += 1
+        if budget[1] <= MAX_MESSAGES_PER_SECOND:
+            return True
+        if budget[1] == MAX_MESSAGES_PER_SECOND + 1:
+            self.ignored.warning(
+                "finken viewer: closing browser %s's connection: more than %d messages in a second",
+                client_id,
+                MAX_MESSAGES_PER_SECOND,
+            )
+            socket = self._connections.get(client_id)
+            if socket is not None:
+                socket.close_timeout = 1.0
+                self._loop.create_task(socket.close(CLOSE_POLICY_VIOLATION, "too many messages"))
+        return False
 
     def _release(self, uuid: str) -> None:
         """A coalesced value's turn (on viser's event loop)."""
@@ -372,6 +405,7 @@ class ConnectionErrorFilter(logging.Filter):
 __all__ = [
     "ACCEPTED",
     "CLICK_RATES",
+    "MAX_MESSAGES_PER_SECOND",
     "MAX_MESSAGE_BYTES",
     "VALUE_RATE",
     "ConnectionErrorFilter",

@@ -34,13 +34,14 @@ into text fields) triggers them, so no script is injected into the page. Ctrl/Cm
 opens the command palette with the same commands.
 
 Security: the server binds to 127.0.0.1 unless told otherwise. Every message from a
-browser that reaches the simulation is checked here (:meth:`LiveView._check_update`:
-known element, only its ``value``, the right type, finite, inside the element's
-range or options) and again by the runner (the configuration's rules); anything
-else is dropped with one log line (rate-limited) and the simulation goes on. A
-browser's request to open a public share tunnel is refused, errors inside viser's
-message handlers become one log line each, and a connection that sends bytes that
-are not a viser message is closed with one log line.
+browser passes :class:`~finken.viewer.guard.ProtocolGuard` before viser sees it: only
+the camera, updates of the controls made here (known element, only its ``value``, the
+right type, finite, inside its range or options) and the commands made here pass,
+each checked; clicks are rate-limited and values coalesced; a message over 64 KiB
+closes its connection. The runner checks again (the configuration's rules); anything
+else is dropped with one log line (rate-limited) and the simulation goes on. Errors
+inside viser's message handlers become one log line each, and a connection that
+sends bytes that are not a viser message is closed with one log line.
 """
 
 from __future__ import annotations
