@@ -225,7 +225,7 @@ def test_the_dropped_messages_log_is_rate_limited(live, caplog):
     caplog.set_level("INFO", logger="finken.viewer")
     _runner, view = live
     with RawBrowser(view) as browser:
-        for _ in range(500):
+        for _ in range(250):  # under the per-connection budget
             browser.send(type="GuiFormDirtyMessage", uuid="u")
         time.sleep(0.5)
         dropped = [line for line in ignored_lines(caplog) if "GuiFormDirtyMessage" in line]
@@ -337,7 +337,7 @@ def test_any_message_over_the_cap_closes_its_connection(live):
 
 # ------------------------------------------------------------------ floods of clicks
 def test_a_flood_of_add_clicks_is_rate_limited_and_the_simulation_keeps_up(live, caplog):
-    """Thousands of Add clicks (button and SPACE command, three browsers) in a burst: at most the documented
+    """Thousands of Add clicks (button and SPACE command, ten browsers) in a burst: at most the documented
     number join (burst + rate × time, over all browsers together)."""
     from finken.viewer.guard import CLICK_RATES, MAX_MESSAGES_PER_SECOND
 
@@ -345,7 +345,7 @@ def test_a_flood_of_add_clicks_is_rate_limited_and_the_simulation_keeps_up(live,
     runner, view = live
     burst, rate = CLICK_RATES["add"]
     button, command = view._add_button._impl.uuid, command_uuid(view, "Add finken")
-    browsers = [RawBrowser(view) for _ in range(3)]
+    browsers = [RawBrowser(view) for _ in range(10)]
     per_browser = (MAX_MESSAGES_PER_SECOND - 10) // 2  # under the per-connection budget: the click rate decides
     try:
         t0, wall0 = runner.sim.time, time.monotonic()
@@ -385,7 +385,9 @@ def test_a_connection_over_the_message_budget_is_closed_and_the_others_go_on(liv
         except ConnectionClosed:
             pass
         assert wait_until(lambda: flooder.ws.close_code == 1008, timeout=5.0)
-        assert any("more than 1000 messages in a second" in line for line in ignored_lines(caplog))
+        assert any(
+            f"more than {MAX_MESSAGES_PER_SECOND} messages in a second" in line for line in ignored_lines(caplog)
+        )
         calm.send(type="GuiUpdateMessage", uuid=view._scale._impl.uuid, updates={"value": 3.5})
         assert wait_until(lambda: view.finken_scale == 3.5)
         assert calm.ws.close_code is None
@@ -394,15 +396,16 @@ def test_a_connection_over_the_message_budget_is_closed_and_the_others_go_on(liv
 
 
 def test_a_flood_of_reset_clicks_builds_at_most_the_documented_number_of_episodes(live):
-    from finken.viewer.guard import CLICK_RATES
+    from finken.viewer.guard import CLICK_RATES, MAX_MESSAGES_PER_SECOND
 
     runner, view = live
     burst, rate = CLICK_RATES["reset"]
     builds = len(runner.builds)
-    with RawBrowser(view) as one, RawBrowser(view) as two:
+    browsers = [RawBrowser(view) for _ in range(7)]
+    try:
         wall0 = time.monotonic()
-        for browser in (one, two):
-            for _ in range(900):
+        for browser in browsers:
+            for _ in range(MAX_MESSAGES_PER_SECOND - 20):
                 browser.send(type="GuiUpdateMessage", uuid=view._reset_button._impl.uuid, updates={"value": True})
         time.sleep(1.5)
         elapsed = time.monotonic() - wall0
@@ -410,10 +413,13 @@ def test_a_flood_of_reset_clicks_builds_at_most_the_documented_number_of_episode
         assert 1 <= resets <= burst + rate * elapsed + 1, (resets, elapsed)
         t = runner.sim.time
         assert wait_until(lambda: runner.sim.time > t + 0.3, timeout=3.0), "the simulation stalled after the resets"
+    finally:
+        for browser in browsers:
+            browser.close()
 
 
 def test_a_flood_of_slider_values_is_coalesced_and_the_last_one_wins(live):
-    from finken.viewer.guard import VALUE_RATE
+    from finken.viewer.guard import MAX_MESSAGES_PER_SECOND, VALUE_RATE
 
     runner, view = live
     slider = view._sliders["attraction_repulsion.a"]
@@ -427,12 +433,16 @@ def test_a_flood_of_slider_values_is_coalesced_and_the_last_one_wins(live):
     runner.set_parameter = counted
     burst, rate = VALUE_RATE
     values = [round(0.5 + 0.0005 * k, 4) for k in range(1000)]
-    with RawBrowser(view) as one, RawBrowser(view) as two:
+    browsers = [RawBrowser(view) for _ in range(len(values) // (MAX_MESSAGES_PER_SECOND - 20) + 1)]
+    try:
         wall0 = time.monotonic()
-        for k, value in enumerate(values):  # two browsers dragging the same slider
-            (one, two)[k % 2].send(type="GuiUpdateMessage", uuid=slider._impl.uuid, updates={"value": value})
+        for k, value in enumerate(values):  # several browsers dragging the same slider
+            browsers[k % len(browsers)].send(type="GuiUpdateMessage", uuid=slider._impl.uuid, updates={"value": value})
         assert wait_until(lambda: runner.parameter("attraction_repulsion.a") == values[-1], timeout=5.0)
         elapsed = time.monotonic() - wall0
+    finally:
+        for browser in browsers:
+            browser.close()
     assert slider.value == values[-1]
     assert len(calls) <= burst + rate * elapsed + 1, (len(calls), elapsed)
     assert runner.flush() and runner.controller.config.attraction_repulsion.a == values[-1]

@@ -47,8 +47,8 @@ CLICK_RATES: dict[str, tuple[int, float]] = {"add": (5, 5.0), "pause": (5, 5.0),
 #: Value updates per control: (burst, then per second); the newest beyond waits for a token.
 VALUE_RATE: tuple[int, float] = (10, 20.0)
 #: Messages one connection may send in a second; a connection that sends more is closed (1008).
-#: A page sends tens a second (its camera and controls are throttled).
-MAX_MESSAGES_PER_SECOND = 1000
+#: A page sends at most about a hundred (its camera 50 a second, a slider dragged, a key held).
+MAX_MESSAGES_PER_SECOND = 300
 #: Log lines about dropped messages, at most this many a second (the rest are counted).
 LOG_LINES_PER_SECOND = 20
 #: The message types the live view takes; everything else is dropped.
@@ -59,6 +59,8 @@ LARGEST_IMAGE_SIDE = 16384
 LARGEST_COORDINATE = 1e9
 CLOSE_MESSAGE_TOO_BIG = 1009
 CLOSE_POLICY_VIOLATION = 1008
+#: Seconds a flooding connection gets to finish the closing handshake before it is cut.
+CLOSE_GRACE = 0.25
 
 Validator = Callable[[Any], "str | None"]
 
@@ -135,6 +137,7 @@ class ProtocolGuard:
     def __init__(self, server: Any, notice: Callable[[str], None] | None = None) -> None:
         self.server = server
         self.ignored = RateLimitedLog()
+        self.connections = RateLimitedLog()  # connections closed: not drowned by the dropped messages
         self.notice = notice
         self._inputs: dict[str, _Input] = {}
         self._commands: dict[str, _Input] = {}
@@ -205,7 +208,7 @@ class ProtocolGuard:
         socket = self._connections.pop(client_id, None)
         sent = getattr(getattr(socket, "protocol", None), "close_sent", None)  # what the server closed it with
         if getattr(sent, "code", None) == CLOSE_MESSAGE_TOO_BIG:
-            self.ignored.warning(
+            self.connections.warning(
                 "finken viewer: closed browser %s's connection: it sent a message over the %d KiB cap",
                 client_id,
                 MAX_MESSAGE_BYTES // 1024,
@@ -271,15 +274,16 @@ class ProtocolGuard:
         if budget[1] <= MAX_MESSAGES_PER_SECOND:
             return True
         if budget[1] == MAX_MESSAGES_PER_SECOND + 1:
-            self.ignored.warning(
+            self.connections.warning(
                 "finken viewer: closing browser %s's connection: more than %d messages in a second",
                 client_id,
                 MAX_MESSAGES_PER_SECOND,
             )
             socket = self._connections.get(client_id)
             if socket is not None:
-                socket.close_timeout = 1.0
                 self._loop.create_task(socket.close(CLOSE_POLICY_VIOLATION, "too many messages"))
+                # the closing handshake waits for the flooder's reply; the flood must stop now
+                self._loop.call_later(CLOSE_GRACE, _abort, socket)
         return False
 
     def _release(self, uuid: str) -> None:
@@ -314,6 +318,12 @@ class ProtocolGuard:
 
 
 # -------------------------------------------------------------- validators
+def _abort(socket: Any) -> None:
+    transport = getattr(socket, "transport", None)
+    if transport is not None and not transport.is_closing():
+        transport.abort()
+
+
 async def _nothing(client_id: int, message: Any) -> None:
     return None
 
