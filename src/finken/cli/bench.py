@@ -85,12 +85,19 @@ def _viewer(args) -> dict:
     return viewer.run(args.finkens or (100, 1000), quick=args.quick)
 
 
+def _flood(args) -> dict:
+    from ..bench import flood
+
+    return flood.run(args.finkens or (100,), quick=args.quick)
+
+
 BENCHMARKS = {
     "core": _core,
     "peers": _peers,
     "swarm": _swarm,
     "landscape": _landscape,
     "viewer": _viewer,
+    "flood": _flood,
     "aggregation": _aggregation,
     "sensors": _sensors,
     "floor": _floor,
