@@ -436,8 +436,11 @@ def test_a_flood_of_slider_values_is_coalesced_and_the_last_one_wins(live):
     browsers = [RawBrowser(view) for _ in range(len(values) // (MAX_MESSAGES_PER_SECOND - 20) + 1)]
     try:
         wall0 = time.monotonic()
-        for k, value in enumerate(values):  # several browsers dragging the same slider
+        for k, value in enumerate(values[:-1]):  # several browsers dragging the same slider
             browsers[k % len(browsers)].send(type="GuiUpdateMessage", uuid=slider._impl.uuid, updates={"value": value})
+        # Across connections "last" is the last to arrive: the drag ends in one browser, a moment later.
+        time.sleep(0.05)
+        browsers[0].send(type="GuiUpdateMessage", uuid=slider._impl.uuid, updates={"value": values[-1]})
         assert wait_until(lambda: runner.parameter("attraction_repulsion.a") == values[-1], timeout=5.0)
         elapsed = time.monotonic() - wall0
     finally:

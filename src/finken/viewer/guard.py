@@ -24,7 +24,7 @@ a second is closed (code 1008, one log line). Clicks (a button or its command) p
 clicks beyond are dropped and counted in a log line and the page's notice. Values
 (sliders, dropdowns) pass a bucket per control, :data:`VALUE_RATE`; the values beyond
 are not dropped but coalesced: the newest waits for the next token and the ones it
-replaces are never applied, so the last value always arrives.
+replaces are never applied, so the last value to arrive is always applied.
 """
 
 from __future__ import annotations
