@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from finken import broadphase
+from finken import FinkenError, broadphase
 from finken.bench.core import grid_positions, hovering_simulation
 from finken.metrics import ContactTracker
 from finken.scene import Scene
@@ -106,7 +106,11 @@ def test_the_reach_bounds_a_free_finkens_motion():
 
 
 def test_a_reset_by_mujoco_mid_step_is_stepped_again_with_everyone_in(capfd, tmp_path, monkeypatch):
-    """MuJoCo resets an unstable state inside mj_step; then every finken must be in, as without the filter."""
+    """MuJoCo resets an unstable state inside mj_step; then every finken must be in, as without the filter.
+
+    The step then raises (issue 11: a reset world is never handed on silently), with
+    the same world either way.
+    """
     monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to MUJOCO_LOG.TXT here
     worlds = []
     for cull in (True, False):
@@ -114,7 +118,8 @@ def test_a_reset_by_mujoco_mid_step_is_stepped_again_with_everyone_in(capfd, tmp
         sim.world.cull = cull
         sim.step(2)
         sim.world.qvel[5, 3:] = 1e12  # blows up within the step
-        sim.step(3)
+        with pytest.raises(FinkenError, match="the physics diverged"):
+            sim.step(3)
         worlds.append(sim.world.data)
     assert worlds[0].qpos.tobytes() == worlds[1].qpos.tobytes()
     assert worlds[0].time == worlds[1].time

@@ -58,10 +58,11 @@ def add_shared_arguments(parser: argparse.ArgumentParser, defaults: bool) -> Non
         "or until --duration if given)")  # fmt: skip
     add("--host", default=default("127.0.0.1"),
         help="address the live view listens on (default 127.0.0.1: this machine only)")  # fmt: skip
-    add("--port", type=int, default=default(8080), help="port of the live view (default 8080)")
+    add("--port", type=whole_number(0, 65535), default=default(8080),
+        help="port of the live view (default 8080; 0: any free one)")  # fmt: skip
     add("--duration", type=POSITIVE, default=default(None), metavar="SECONDS",
         help="simulated seconds (default: the scenario's, 120 for swarm and landscape)")  # fmt: skip
-    add("--seed", type=whole_number(), default=default(0), help="random seed (default 0)")
+    add("--seed", type=whole_number(0), default=default(0), help="random seed (default 0)")
     add("--out", metavar="DIR", default=default(None),
         help="output directory (default out/<scenario>-seed<SEED>, the first free one)")  # fmt: skip
     add("--force", action="store_true", default=default(False), help="overwrite existing output files")
@@ -172,7 +173,7 @@ def _assignment(text: str) -> tuple[str, Any]:
         raise FinkenError(f"--set {text!r} must be KEY=VALUE, e.g. --set attraction_repulsion.a=1.5")
     try:
         return key.strip(), tomllib.loads(f"v = {value.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
+    except ValueError:  # TOMLDecodeError, or an integer of > 4300 digits: the text itself
         return key.strip(), value.strip()
 
 
@@ -245,9 +246,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_live(scenario: Scenario, args: argparse.Namespace, notes: list[str]) -> Episode:
     """Serve the scenario in the live view until Ctrl-C (or ``--duration``); the last episode."""
+    from ..viewer.address import check_address
     from ..viewer.loop import SimulationRunner
     from ..viewer.server import serve
 
+    check_address(args.host, args.port)  # before anything is built or a recording opened
     first = Episode(scenario, args.seed, duration=args.duration, record=args.record, force=args.force)
     runner = SimulationRunner(
         lambda: Episode(scenario, args.seed, duration=args.duration), initial=first, allow_reset=first.recorder is None
