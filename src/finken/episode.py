@@ -89,8 +89,10 @@ class Episode:
         self.added = 0  # finkens added while running (a schedule, SPACE)
         self.notes: list[str] = []  # what the user should be told at the end
         self.interrupted = False
+        self.error: FinkenError | None = None  # what stopped the run, if an error did (run() re-raises it)
         self.wall_time = 0.0
         self._pending_adds = 0
+        self._stop = False
         scenario.begin(self)
         self.recorder = None
         if record is not None:
@@ -152,7 +154,11 @@ class Episode:
 
     # -------------------------------------------------------------------- run
     def run(self, progress: bool = False) -> Episode:
-        """Step until the duration or a stop condition; Ctrl-C stops early (``interrupted``)."""
+        """Step until the duration or a stop condition; Ctrl-C stops early (``interrupted``).
+
+        A FinkenError in a step (e.g. non-finite commands) is kept in :attr:`error` and
+        raised again: what was simulated up to it is still in the log and the recording.
+        """
         if self.total_steps is None:
             raise FinkenError("an episode without a duration runs only in the live view; give a duration")
         from tqdm import tqdm
@@ -170,6 +176,9 @@ class Episode:
         start = time.perf_counter()
         try:
             while not self.finished:
+                if self._stop:
+                    self.interrupted = True
+                    break
                 row = self.step()
                 bar.update()
                 if self.steps % 20 == 1:
@@ -177,15 +186,27 @@ class Episode:
                     bar.set_postfix(t=f"{self.sim.time:.0f}s", finkens=self.sim.finken_count, **shown, refresh=False)
         except KeyboardInterrupt:
             self.interrupted = True
+        except FinkenError as error:
+            self.error = error
+            raise
         finally:
             bar.close()
             self.wall_time += time.perf_counter() - start
         return self
 
+    @property
+    def status(self) -> str:
+        """``complete``, ``interrupted`` (Ctrl-C, SIGTERM) or ``failed`` (an error stopped it)."""
+        return "failed" if self.error is not None else "interrupted" if self.interrupted else "complete"
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to stop after the step under way, as interrupted (SIGTERM; any thread)."""
+        self._stop = True
+
     def close(self) -> None:
-        """Finish the recording (marked interrupted if the run was)."""
+        """Finish the recording, with the run's :attr:`status`."""
         if self.recorder is not None:
-            self.recorder.close(interrupted=self.interrupted)
+            self.recorder.close(status=self.status)
 
     def summary(self) -> dict[str, Any]:
         return self.scenario.summary(self)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -34,3 +35,42 @@ def write_atomically(path: Path, writer: Callable[[Path], object]) -> None:
         raise FinkenError(f"cannot write {path}: {error.strerror or error}") from None
     finally:
         temporary.unlink(missing_ok=True)
+
+
+def check_collisions(args, outputs: Iterable[Path]) -> None:
+    """Refuse (FinkenError) a run whose output paths name the same file twice (e.g. ``--record`` on its CSV)."""
+    named: dict[Path, str] = {}
+    for path in outputs:
+        named[_same(path)] = f"the run's output {path}"
+    for option in ("record", "checkpoint_dir"):
+        value = getattr(args, option, None)
+        if value is None:
+            continue
+        key = _same(Path(value))
+        if key in named:
+            flag = "--" + option.replace("_", "-")
+            raise FinkenError(f"{flag} {value} is also {named[key]}; choose another path")
+        named[key] = f"--{option.replace('_', '-')} {value}"
+
+
+def _same(path: Path) -> Path:
+    """The path as the file system sees it (relative and symlinked spellings of one file compare equal)."""
+    return Path(os.path.realpath(path))
+
+
+def missing_directories(paths: Iterable[Path]) -> list[Path]:
+    """The directories among ``paths`` and their parents that do not exist yet (deepest first)."""
+    missing: list[Path] = []
+    for path in paths:
+        path = Path(os.path.abspath(path))
+        while not path.exists() and path not in missing:
+            missing.append(path)
+            path = path.parent
+    return sorted(missing, key=lambda p: len(p.parts), reverse=True)
+
+
+def remove_empty(directories: Iterable[Path]) -> None:
+    """Remove those of ``directories`` that are empty (what a failed run created and left unused)."""
+    for directory in directories:
+        with contextlib.suppress(OSError):  # not empty, or already gone
+            directory.rmdir()

@@ -98,14 +98,32 @@ class PhysicsWorld:
             data.qvel[: 6 * n_old] = old.qvel
             data.qacc_warmstart[: 6 * n_old] = old.qacc_warmstart
         self.model, self.data = model, data
-        self.qpos = data.qpos.reshape(capacity, 7)
-        self.qvel = data.qvel.reshape(capacity, 6)
-        self.qfrc = data.qfrc_applied.reshape(capacity, 6)
+        self._bind_views()
         self.geom_of_slot = np.arange(capacity) + model.ngeom - capacity
         grow = capacity - n_old
         self.active = np.concatenate([self.active, np.zeros(grow, dtype=bool)])
         self._set_collisions(np.flatnonzero(self.active), True)
         mujoco.mj_forward(model, data)
+
+    def _bind_views(self) -> None:
+        """One row per slot, as views of MuJoCo's own arrays (writes go straight into the physics)."""
+        data = self.data
+        capacity = data.qpos.size // 7
+        self.qpos = data.qpos.reshape(capacity, 7)
+        self.qvel = data.qvel.reshape(capacity, 6)
+        self.qfrc = data.qfrc_applied.reshape(capacity, 6)
+
+    # A pickled world (a checkpoint, :mod:`finken.checkpoint`) carries MjModel and MjData,
+    # which pickle exactly; the views are not pickled but bound again to the loaded data.
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        for name in ("qpos", "qvel", "qfrc"):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def reserve(self, capacity: int) -> None:
         """Make room for at least ``capacity`` slots (rebuilding the model if needed)."""

@@ -48,14 +48,21 @@ File metadata (key/value pairs of the Arrow schema, all strings)
     the file is closed, ``finken.status`` (``complete`` or ``interrupted``) and
     ``finken.steps`` are added to the Parquet footer (``pq.read_metadata``).
 
-Files are never half-written under their real name: rows go to ``<path>.partial``
-in row groups of whole steps, and :meth:`Recorder.close` writes the footer and
-renames it. On KeyboardInterrupt (a ``with`` block, or ``finken run`` interrupted)
-what was recorded is **kept**: the file is closed as a valid recording with
-``finken.status = interrupted``. On any other exception in a ``with`` block the
-partial file is removed and an existing file at ``path`` is left untouched. A
-process killed outright leaves only ``<path>.partial`` (the next recording to the
-same path replaces it). An existing ``path`` is refused unless ``force=True``.
+Files are never half-written under their real name, and a run killed outright
+keeps what was flushed: rows go, in whole steps, to complete small Parquet files
+``<path>.partial/part-NNNNNN.parquet`` (each written to a hidden temporary name and
+renamed), at least every simulated second (``flush_every``) and every
+``rows_per_group`` rows; :meth:`Recorder.close` merges them into ``path`` (row
+groups of up to ``rows_per_group`` rows, the footer with ``finken.status``) and
+removes the directory. After SIGKILL, ``<path>.partial`` is a Parquet dataset that
+``pandas.read_parquet`` reads as it is, and :func:`load_recording` (so ``finken
+replay`` and ``finken video``) reads it with ``status = partial`` — given either
+the directory or ``path``. On KeyboardInterrupt (a ``with`` block, or ``finken
+run`` interrupted) what was recorded is **kept**: the file is closed as a valid
+recording with ``finken.status = interrupted``. On any other exception in a
+``with`` block the partial directory is removed and an existing file at ``path``
+is left untouched. An existing ``path`` or ``<path>.partial`` is refused unless
+``force=True``.
 """
 
 from __future__ import annotations
@@ -63,6 +70,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
@@ -130,6 +138,10 @@ COLUMNS = tuple(SCHEMA.names)
 _REQUIRED_KEYS = ("finken.version", "finken.seed", "finken.scene", "finken.control_dt", "finken.physics_dt")
 #: Rows buffered before a row group is written (always whole steps).
 DEFAULT_ROWS_PER_GROUP = 65536
+#: Simulated seconds between flushes of the buffered steps to a part file.
+DEFAULT_FLUSH_EVERY = 1.0
+#: Status of a recording read from its part files (the run never closed it).
+PARTIAL = "partial"
 
 
 def _scene_fields(scene: Scene) -> dict[str, Any]:
@@ -173,40 +185,45 @@ class Recorder:
         *,
         reference: str | None = None,
         rows_per_group: int = DEFAULT_ROWS_PER_GROUP,
+        flush_every: float = DEFAULT_FLUSH_EVERY,
+        resume: bool = False,
     ) -> None:
         self.path = Path(path)
-        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.partial = partial_path(self.path)
         self.rows_per_group = max(1, int(rows_per_group))
+        self.flush_every = float(flush_every)
         self.rows = 0
         self.steps = 0
+        self.parts = 0
         self._last_step: int | None = None
+        self._flushed_time = sim.time
         self._buffer: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._buffered = 0
-        self._writer: pq.ParquetWriter | None = None
         self._closed = False
         if self.path.is_dir():
             raise FinkenError(f"recording {self.path} is a directory; give a file name such as run.parquet")
-        if self.path.exists() and not force:
-            raise FinkenError(f"recording {self.path} already exists; pass --force to overwrite it")
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise FinkenError(
-                f"cannot create the directory of recording {self.path}: {error.strerror or error}"
-            ) from None
+        kept = _rows_up_to(self.path, sim.steps) if resume else None
+        if not resume:
+            if self.path.exists() and not force:
+                raise FinkenError(f"recording {self.path} already exists; pass --force to overwrite it")
+            if self.partial.exists() and not force:
+                raise FinkenError(
+                    f"{self.partial} exists (a recording cut short; finken replay reads it); pass --force to replace it"
+                )
         self.metadata = self._metadata(sim, parameters, scene_name, reference or scene_name)
         try:
-            # zstd with BYTE_STREAM_SPLIT for the floats: smaller files than plain zstd
-            self._writer = pq.ParquetWriter(
-                str(self.partial),
-                SCHEMA.with_metadata(self.metadata),
-                compression="zstd",
-                use_byte_stream_split=list(_FLOAT_COLUMNS),
-                use_dictionary=_INT_COLUMNS + _KIND_COLUMNS + _TRUE_KIND_COLUMNS,
-            )
-        except (OSError, pa.ArrowException) as error:
-            raise FinkenError(f"cannot write recording {self.path}: {error}") from None
-        self.record(sim)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            _remove(self.partial)
+            self.partial.mkdir()
+        except OSError as error:
+            raise FinkenError(f"cannot write recording {self.path}: {error.strerror or error}") from None
+        if kept is None:
+            self.record(sim)
+            return
+        self._write_part(kept.replace_schema_metadata(self._part_metadata()))
+        steps = kept.column("step").to_numpy()
+        self.rows, self.steps = kept.num_rows, len(np.unique(steps))
+        self._last_step = int(steps[-1])
 
     @staticmethod
     def _metadata(
@@ -257,56 +274,92 @@ class Recorder:
         self.rows += n
         self.steps += 1
         self._last_step = step
-        if self._buffered >= self.rows_per_group:
+        if self._buffered >= self.rows_per_group or sim.time - self._flushed_time >= self.flush_every - 1e-9:
+            self._flushed_time = sim.time
             self.flush()
 
+    def _part_metadata(self) -> dict[str, str]:
+        return {**self.metadata, "finken.status": PARTIAL}
+
+    def _write_part(self, table: pa.Table) -> None:
+        """One complete Parquet file in the partial directory, renamed into place when whole."""
+        name = f"part-{self.parts:06d}.parquet"
+        temporary = self.partial / f".{name}.tmp"  # hidden: dataset readers skip it
+        try:
+            pq.write_table(table, temporary, compression="lz4", row_group_size=max(1, table.num_rows))
+            os.replace(temporary, self.partial / name)
+            self.parts += 1
+        except (OSError, pa.ArrowException) as error:
+            reason = getattr(error, "strerror", None) or error
+            raise FinkenError(f"cannot write recording {self.path}: {reason}") from None
+
     def flush(self) -> None:
-        """Write the buffered steps as one row group."""
-        if not self._buffer or self._writer is None:
+        """Write the buffered steps as one part file (readable even if the process is killed next)."""
+        if not self._buffer or self._closed:
             return
         floats = np.concatenate([b[0] for b in self._buffer], axis=1)
         ints = np.concatenate([b[1] for b in self._buffer], axis=1)
         kinds = np.concatenate([b[2] for b in self._buffer], axis=1)
-        self._buffer.clear()
-        self._buffered = 0
         columns: dict[str, np.ndarray] = {name: floats[k] for k, name in enumerate(_FLOAT_COLUMNS)}
         columns.update({name: ints[k] for k, name in enumerate(_INT_COLUMNS)})
         columns.update({name: kinds[k] for k, name in enumerate(_KIND_COLUMNS + _TRUE_KIND_COLUMNS)})
-        batch = pa.RecordBatch.from_arrays(
+        table = pa.Table.from_arrays(
             [pa.array(columns[name], type=field.type) for name, field in zip(COLUMNS, SCHEMA, strict=True)],
-            schema=SCHEMA.with_metadata(self.metadata),
+            schema=SCHEMA.with_metadata(self._part_metadata()),
         )
-        try:
-            self._writer.write_batch(batch, row_group_size=len(batch))
-        except (OSError, pa.ArrowException) as error:
-            raise FinkenError(f"cannot write recording {self.path}: {error}") from None
+        self._write_part(table)  # the buffer is kept until its part is in place: an interrupt loses nothing
+        self._buffer.clear()
+        self._buffered = 0
 
     # ---------------------------------------------------------------- finish
-    def close(self, interrupted: bool = False) -> Path:
+    def close(self, interrupted: bool = False, status: str | None = None) -> Path:
         """Write the last rows and the footer, then move the file to ``path``; returns it.
 
         ``interrupted=True`` marks the file ``finken.status = interrupted`` (the run
-        stopped early; the rows are valid up to the last recorded step).
+        stopped early; the rows are valid up to the last recorded step); ``status``
+        names another (``failed``: an error stopped the run).
         """
         if self._closed:
             return self.path
+        self.flush()
         self._closed = True
+        temporary = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         try:
-            self.flush()
-            self._writer.add_key_value_metadata(
-                {
-                    "finken.status": "interrupted" if interrupted else "complete",
-                    "finken.steps": str(self.steps),
-                }
-            )
-            self._writer.close()
-            os.replace(self.partial, self.path)
+            self._merge(temporary, status or ("interrupted" if interrupted else "complete"))
+            os.replace(temporary, self.path)
         except (OSError, pa.ArrowException) as error:
-            self.partial.unlink(missing_ok=True)
+            temporary.unlink(missing_ok=True)
             raise FinkenError(
                 f"cannot write recording {self.path}: {getattr(error, 'strerror', None) or error}"
             ) from None
+        _remove(self.partial)
         return self.path
+
+    def _merge(self, target: Path, status: str) -> None:
+        """The part files, in order, as one file with row groups of up to ``rows_per_group`` rows."""
+        # zstd with BYTE_STREAM_SPLIT for the floats: smaller files than plain zstd
+        writer = pq.ParquetWriter(
+            str(target),
+            SCHEMA.with_metadata(self.metadata),
+            compression="zstd",
+            use_byte_stream_split=list(_FLOAT_COLUMNS),
+            use_dictionary=_INT_COLUMNS + _KIND_COLUMNS + _TRUE_KIND_COLUMNS,
+        )
+        try:
+            pending: list[pa.Table] = []
+            count = 0
+            for part in _part_files(self.partial):
+                table = pq.read_table(part).replace_schema_metadata(self.metadata)
+                pending.append(table)
+                count += table.num_rows
+                if count >= self.rows_per_group:
+                    writer.write_table(pa.concat_tables(pending), row_group_size=count)
+                    pending, count = [], 0
+            if pending:
+                writer.write_table(pa.concat_tables(pending), row_group_size=count)
+            writer.add_key_value_metadata({"finken.status": status, "finken.steps": str(self.steps)})
+        finally:
+            writer.close()
 
     def abort(self) -> None:
         """Stop without keeping anything: remove ``<path>.partial``; ``path`` is untouched."""
@@ -314,12 +367,7 @@ class Recorder:
             return
         self._closed = True
         self._buffer.clear()
-        try:
-            if self._writer is not None:
-                self._writer.close()
-        except (OSError, pa.ArrowException):
-            pass
-        self.partial.unlink(missing_ok=True)
+        _remove(self.partial)
 
     def __enter__(self) -> Recorder:
         return self
@@ -331,6 +379,38 @@ class Recorder:
             self.close(interrupted=True)
         else:
             self.abort()
+
+
+def partial_path(path: str | os.PathLike[str]) -> Path:
+    """Where a recording to ``path`` keeps its part files until it is closed."""
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
+
+
+def _part_files(directory: Path) -> list[Path]:
+    return sorted(directory.glob("part-*.parquet"))
+
+
+def _remove(path: Path) -> None:
+    """A partial recording: a directory of parts (or a file, from finken before parts)."""
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
+
+
+def _rows_up_to(path: Path, step: int) -> pa.Table:
+    """The rows of steps 0 … ``step`` of the recording at ``path`` (closed or partial), to resume it."""
+    try:
+        recording = load_recording(path)
+    except FinkenError as error:
+        raise FinkenError(f"cannot resume recording {path}: {error}") from None
+    table = recording.table
+    steps = table.column("step").to_numpy()
+    if not len(steps) or steps.max() < step:
+        last = int(steps.max()) if len(steps) else -1
+        raise FinkenError(f"cannot resume recording {path}: it ends at step {last}, before the checkpoint's {step}")
+    return table.slice(0, int(np.searchsorted(steps, step, side="right")))
 
 
 # ===================================================================== reading
@@ -347,7 +427,7 @@ class RecordingMetadata:
     control_dt: float
     physics_dt: float
     airframe: dict[str, Any] | None
-    status: str  # "complete", "interrupted", or "unknown" (no footer entry)
+    status: str  # "complete", "interrupted", "failed", "partial" (read from the parts of a killed run), "unknown"
     format: int
     raw: dict[str, str]  # every key/value of the file, decoded
 
@@ -560,16 +640,25 @@ def load_recording(path: str | os.PathLike[str]) -> Recording:
     """Read a recording; a FinkenError naming the file if it is missing, not Parquet,
     damaged, or a Parquet file that is not a finken recording."""
     path = Path(path)
+    if not path.exists() and partial_path(path).is_dir():
+        path = partial_path(path)  # a recording cut short (the process was killed): its flushed parts
     if not path.exists():
-        partial = path.with_name(path.name + ".partial")
-        hint = f" (there is {partial}: a recording that never finished)" if partial.exists() else ""
-        raise FinkenError(f"recording {path} does not exist{hint}")
+        raise FinkenError(f"recording {path} does not exist")
     if path.is_dir():
-        raise FinkenError(f"recording {path} is a directory, not a Parquet file")
+        parts = _part_files(path)
+        if not parts:
+            raise FinkenError(f"recording {path} is a directory, not a Parquet file (nor a partial recording)")
+        return _load(path, parts)
+    return _load(path, [path])
+
+
+def _load(path: Path, files: list[Path]) -> Recording:
+    """One recording from one file, or from a partial recording's part files in order."""
     try:
-        file = pq.ParquetFile(path, memory_map=True)
+        opened = [pq.ParquetFile(file, memory_map=True) for file in files]
     except (pa.ArrowException, OSError) as error:
         raise FinkenError(f"{path} is not a Parquet file, or it is damaged ({error})") from None
+    file = opened[0]
     metadata = _parse_metadata(dict(file.metadata.metadata or {}), path)
     if metadata.format not in FORMATS:
         raise FinkenError(
@@ -585,7 +674,7 @@ def load_recording(path: str | os.PathLike[str]) -> Recording:
             f"recording {path} lacks the column{'s' if len(missing) > 1 else ''} {', '.join(missing[:3])}{more}"
         )
     try:
-        table = file.read(columns=list(columns))
+        table = pa.concat_tables([f.read(columns=list(columns)) for f in opened])
         if table.schema.remove_metadata() != schema:
             table = table.cast(schema)
         if metadata.format == 1:  # the readings were exact: they are their own ground truth

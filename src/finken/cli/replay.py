@@ -51,7 +51,7 @@ def register(subparsers) -> None:
 
 def run_replay(args) -> int:
     path = Path(args.recording)
-    if not path.exists():
+    if not path.exists() and not path.with_name(path.name + ".partial").is_dir():
         raise FinkenError(f"recording {path} does not exist")
     try:
         from ..viewer.replay import serve_recording

@@ -31,9 +31,10 @@ from .. import parameters as params
 from .. import scenarios
 from ..episode import Episode
 from ..errors import FinkenError
-from ..outputs import fresh_default_directory
+from ..outputs import check_collisions, fresh_default_directory, missing_directories, remove_empty
 from ..scenario import Scenario
 from ..scenarios.swarm import SwarmScenario
+from .signals import Termination, terminate_as_interrupt
 from .types import number, whole_number
 
 POSITIVE = number(0, above=True)
@@ -196,41 +197,75 @@ def output_directory(scenario: Scenario, args: argparse.Namespace) -> Path:
 
 # --------------------------------------------------------------------- running
 def run(args: argparse.Namespace) -> int:
-    """``finken run``: returns 0, or 130 when interrupted (outputs still written)."""
+    """``finken run``: 0; 130 when interrupted, 143 on SIGTERM, 2 when an error stopped it (outputs still written)."""
     cls = _scenario_arguments(args)
     parameters, notes = scenario_parameters(cls, args)
     scenario = cls(parameters)
     out = output_directory(scenario, args)
-    quiet = args.quiet
-    if args.headless:
-        episode = Episode(scenario, args.seed, duration=args.duration or scenario.duration, record=args.record,
-                          force=args.force)  # fmt: skip
-        _say(quiet, notes)
-        episode.run(progress=not quiet)
-    else:
-        episode = _run_live(scenario, args, notes)
-    episode.close()
-
+    check_collisions(args, [out / name for name in scenario.outputs])
+    created = missing_directories([out] + ([Path(args.record).parent] if args.record else []))
     written: list[Path] = []
-    if len(episode.log):
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise FinkenError(f"cannot create output directory {out}: {error.strerror or error}") from None
-        written = scenario.write_outputs(episode, out)
+    try:
+        with terminate_as_interrupt() as terminated:
+            episode = _run(scenario, args, notes, terminated)
+            episode.close()
+            if len(episode.log):
+                written = _write(scenario, episode, out)
+        return _finish(scenario, episode, written, args.quiet, terminated)
+    finally:
+        if not written:
+            remove_empty(created)
+
+
+def _run(scenario: Scenario, args: argparse.Namespace, notes: list[str], terminated: Termination) -> Episode:
+    """The episode, run headless or live; an error mid-run is kept in ``episode.error``."""
+    if not args.headless:
+        return _run_live(scenario, args, notes)
+    episode = Episode(scenario, args.seed, duration=args.duration or scenario.duration, record=args.record,
+                      force=args.force)  # fmt: skip
+    _say(args.quiet, notes)
+    terminated.stop = episode.stop
+    try:
+        episode.run(progress=not args.quiet)
+    except FinkenError:
+        if not len(episode.log) and episode.recorder is not None:
+            episode.recorder.abort()  # nothing simulated: nothing to keep
+    return episode
+
+
+def _write(scenario: Scenario, episode: Episode, out: Path) -> list[Path]:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise FinkenError(f"cannot create output directory {out}: {error.strerror or error}") from None
+    written = scenario.write_outputs(episode, out)
     if episode.recorder is not None:
         written.append(episode.recorder.path)
-    code = 130 if episode.interrupted else 0
+    return written
+
+
+def _finish(scenario: Scenario, episode: Episode, written: list[Path], quiet: bool, terminated: Termination) -> int:
+    """What is printed after the run, and the exit code."""
+    if episode.error is not None:
+        code = 2
+    elif episode.interrupted:
+        code = 130 if terminated.number is None else 128 + terminated.number
+    else:
+        code = 0
+    stopped = f"at {episode.sim.time:.2f} s; the summary and outputs cover what was simulated"
+    if episode.error is not None:  # printed even with --quiet: the run did not do what was asked
+        what = stopped if len(episode.log) else f"at {episode.sim.time:.2f} s; nothing was simulated, no files written"
+        print(f"finken: error: {episode.error}; stopped {what}", file=sys.stderr)
     if quiet:
         for path in written:
             print(path)
         return code
     if episode.interrupted:
-        print(f"finken: interrupted at {episode.sim.time:.2f} s; the summary and outputs cover what was simulated",
-              file=sys.stderr)  # fmt: skip
+        print(f"finken: {'interrupted' if terminated.number is None else 'terminated'} {stopped}", file=sys.stderr)
     _say(quiet, [f"finken: {note}" for note in episode.notes])
     if not len(episode.log):
-        print("finken: nothing was simulated; no files written", file=sys.stderr)
+        if episode.error is None:
+            print("finken: nothing was simulated; no files written", file=sys.stderr)
         return code
     for line in scenario.report(episode):
         print(line)

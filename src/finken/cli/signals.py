@@ -1,0 +1,47 @@
+"""SIGTERM (what ``timeout``, ``kill`` and cluster schedulers send) handled like Ctrl-C.
+
+Within :func:`terminate_as_interrupt` SIGTERM stops a headless run between two steps
+(:meth:`finken.episode.Episode.stop`: outputs written, recording closed and readable,
+nothing half-recorded); anywhere else (building, the live view) it raises
+KeyboardInterrupt, which those already handle. The signal's number is kept so the
+command can exit with 128 + it, as a shell expects.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+
+@dataclass
+class Termination:
+    """The SIGTERM seen (``number``), and what to call instead of raising (``stop``)."""
+
+    number: int | None = None
+    stop: Callable[[], None] | None = None
+
+
+@contextmanager
+def terminate_as_interrupt() -> Iterator[Termination]:
+    """Within the block SIGTERM stops the run (``Termination.stop``) or raises KeyboardInterrupt."""
+    termination = Termination()
+    if threading.current_thread() is not threading.main_thread():
+        yield termination  # signal handlers can only be set in the main thread
+        return
+
+    def handler(number: int, _frame) -> None:
+        if termination.number is not None:
+            return  # a second SIGTERM while the outputs are written: finish writing them
+        termination.number = number
+        if termination.stop is None:
+            raise KeyboardInterrupt
+        termination.stop()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield termination
+    finally:
+        signal.signal(signal.SIGTERM, previous)
