@@ -153,11 +153,12 @@ class Episode:
         return self._pending_adds
 
     # -------------------------------------------------------------------- run
-    def run(self, progress: bool = False) -> Episode:
+    def run(self, progress: bool = False, on_step: Callable[[Episode], None] | None = None) -> Episode:
         """Step until the duration or a stop condition; Ctrl-C stops early (``interrupted``).
 
         A FinkenError in a step (e.g. non-finite commands) is kept in :attr:`error` and
         raised again: what was simulated up to it is still in the log and the recording.
+        ``on_step`` is called after every step (between two steps: e.g. a checkpoint).
         """
         if self.total_steps is None:
             raise FinkenError("an episode without a duration runs only in the live view; give a duration")
@@ -180,6 +181,8 @@ class Episode:
                     self.interrupted = True
                     break
                 row = self.step()
+                if on_step is not None:
+                    on_step(self)
                 bar.update()
                 if self.steps % 20 == 1:
                     shown = {name: f"{row[name]:.2f}" for name in series[:2] if name in row}
@@ -198,6 +201,25 @@ class Episode:
     def status(self) -> str:
         """``complete``, ``interrupted`` (Ctrl-C, SIGTERM) or ``failed`` (an error stopped it)."""
         return "failed" if self.error is not None else "interrupted" if self.interrupted else "complete"
+
+    # ------------------------------------------------------------ checkpoints
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but the recorder (an open file): :mod:`finken.checkpoint` reopens it."""
+        state = dict(self.__dict__)
+        state["recorder"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A loaded episode goes on: not interrupted, no error, no stop asked for."""
+        self.__dict__.update(state)
+        self.interrupted, self.error, self._stop = False, None, False
+
+    def reopen_recording(self, path: str | PathLike[str]) -> None:
+        """Continue the recording at ``path`` (closed or cut short) from this episode's step."""
+        scenario = self.scenario
+        self.recorder = Recorder(
+            path, self.sim, to_dict(scenario.parameters), scenario.name, reference=scenario.reference, resume=True
+        )
 
     def stop(self) -> None:
         """Ask :meth:`run` to stop after the step under way, as interrupted (SIGTERM; any thread)."""

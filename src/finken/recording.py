@@ -211,16 +211,20 @@ class Recorder:
                     f"{self.partial} exists (a recording cut short; finken replay reads it); pass --force to replace it"
                 )
         self.metadata = self._metadata(sim, parameters, scene_name, reference or scene_name)
+        # resuming: the kept rows go to a new directory first, so a kill meanwhile loses nothing
+        fresh = self.partial if kept is None else self.partial.with_name(self.partial.name + ".resuming")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            _remove(self.partial)
-            self.partial.mkdir()
+            _remove(fresh)
+            fresh.mkdir()
         except OSError as error:
             raise FinkenError(f"cannot write recording {self.path}: {error.strerror or error}") from None
         if kept is None:
             self.record(sim)
             return
-        self._write_part(kept.replace_schema_metadata(self._part_metadata()))
+        self._write_part(kept.replace_schema_metadata(self._part_metadata()), fresh)
+        _remove(self.partial)
+        os.replace(fresh, self.partial)
         steps = kept.column("step").to_numpy()
         self.rows, self.steps = kept.num_rows, len(np.unique(steps))
         self._last_step = int(steps[-1])
@@ -281,13 +285,14 @@ class Recorder:
     def _part_metadata(self) -> dict[str, str]:
         return {**self.metadata, "finken.status": PARTIAL}
 
-    def _write_part(self, table: pa.Table) -> None:
+    def _write_part(self, table: pa.Table, directory: Path | None = None) -> None:
         """One complete Parquet file in the partial directory, renamed into place when whole."""
+        directory = self.partial if directory is None else directory
         name = f"part-{self.parts:06d}.parquet"
-        temporary = self.partial / f".{name}.tmp"  # hidden: dataset readers skip it
+        temporary = directory / f".{name}.tmp"  # hidden: dataset readers skip it
         try:
             pq.write_table(table, temporary, compression="lz4", row_group_size=max(1, table.num_rows))
-            os.replace(temporary, self.partial / name)
+            os.replace(temporary, directory / name)
             self.parts += 1
         except (OSError, pa.ArrowException) as error:
             reason = getattr(error, "strerror", None) or error

@@ -9,8 +9,11 @@ has one row per finken, in increasing id order (``sim.ids``).
 from __future__ import annotations
 
 import math
+import os
+import pickle
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -388,6 +391,40 @@ class Simulation:
         id_of_slot = np.full(self.world.capacity + 1, -1, dtype=np.int64)
         id_of_slot[self._slots] = self._ids
         return id_of_slot[pairs]
+
+    # ------------------------------------------------------------ checkpoints
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the whole simulation (physics, generator, sensor models, controller) to ``path``.
+
+        Written to a temporary file and renamed. :meth:`load` continues it bit for bit.
+        """
+        path = Path(path)
+        try:
+            blob = pickle.dumps(self, protocol=pickle.HIGHEST_PROTOCOL)
+        except (pickle.PicklingError, TypeError, AttributeError) as error:
+            raise FinkenError(f"this simulation cannot be saved (its controller does not pickle: {error})") from None
+        temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            temporary.write_bytes(blob)
+            os.replace(temporary, path)
+        except OSError as error:
+            raise FinkenError(f"cannot write {path}: {error.strerror or error}") from None
+        finally:
+            temporary.unlink(missing_ok=True)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Simulation:
+        """A simulation written by :meth:`save` (its controller's classes must be importable)."""
+        try:
+            sim = pickle.loads(Path(path).read_bytes())
+        except OSError as error:
+            raise FinkenError(f"cannot read simulation {path}: {error.strerror or error}") from None
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError) as error:
+            raise FinkenError(f"{path} is not a saved simulation, or it is damaged: {error}") from None
+        if not isinstance(sim, cls):
+            raise FinkenError(f"{path} holds a {type(sim).__name__}, not a saved simulation")
+        return sim
 
 
 def rows_by_id(old_ids: np.ndarray, new_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -21,14 +21,16 @@ free ``out/<scenario>-seed<N>``; existing files need ``--force``).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import tomllib
 import warnings
 from pathlib import Path
 from typing import Any
 
+from .. import checkpoint, scenarios
 from .. import parameters as params
-from .. import scenarios
+from ..checkpoint import CHECKPOINT_DIR
 from ..episode import Episode
 from ..errors import FinkenError
 from ..outputs import check_collisions, fresh_default_directory, missing_directories, remove_empty
@@ -76,6 +78,12 @@ def add_shared_arguments(parser: argparse.ArgumentParser, defaults: bool) -> Non
         "[attraction_repulsion], …; the defaults for keys it omits)")  # fmt: skip
     add("--set", action="append", default=default(None), metavar="KEY=VALUE",
         help="set one parameter by its dotted key (a TOML value), e.g. --set attraction_repulsion.a=1.5")  # fmt: skip
+    add("--checkpoint-every", type=POSITIVE, default=default(None), metavar="SECONDS",
+        help="headless: save the whole run every SECONDS simulated (and when stopped by Ctrl-C or SIGTERM) "
+        "into OUT/checkpoint, for --resume")  # fmt: skip
+    add("--resume", metavar="DIR", default=default(None),
+        help="continue the run whose output directory DIR holds a checkpoint (--checkpoint-every), "
+        "bit for bit as if it had never stopped; its outputs are written into DIR")  # fmt: skip
 
 
 def add_parameter_arguments(parser: argparse.ArgumentParser, cls: type[params.Parameters], defaults: bool) -> None:
@@ -177,14 +185,14 @@ def _assignment(text: str) -> tuple[str, Any]:
         return key.strip(), value.strip()
 
 
-def output_directory(scenario: Scenario, args: argparse.Namespace) -> Path:
+def output_directory(scenario: Scenario, args: argparse.Namespace, extra: list[str] | None = None) -> Path:
     """Where the outputs go; refuses (FinkenError) to overwrite any without --force."""
-    names = scenario.outputs
+    names = list(scenario.outputs) + list(extra or ())
     default = Path("out") / f"{scenario.name}-seed{args.seed}"
     out = Path(args.out) if args.out else fresh_default_directory(default, names)
     if out.exists() and not out.is_dir():
         raise FinkenError(f"--out {out} exists and is not a directory")
-    paths = [out / name for name in names]
+    paths = [out / name for name in scenario.outputs]
     for path in paths:
         if path.is_dir():
             raise FinkenError(f"{path} is a directory; choose another --out")
@@ -198,39 +206,110 @@ def output_directory(scenario: Scenario, args: argparse.Namespace) -> Path:
 # --------------------------------------------------------------------- running
 def run(args: argparse.Namespace) -> int:
     """``finken run``: 0; 130 when interrupted, 143 on SIGTERM, 2 when an error stopped it (outputs still written)."""
+    if args.resume is not None:
+        return resume(args)
     cls = _scenario_arguments(args)
     parameters, notes = scenario_parameters(cls, args)
     scenario = cls(parameters)
-    out = output_directory(scenario, args)
+    if args.checkpoint_every is not None and not args.headless:
+        raise FinkenError("--checkpoint-every is for headless runs; add --headless")
+    out = output_directory(scenario, args, [CHECKPOINT_DIR] if args.checkpoint_every else [])
+    saves = None
+    if args.checkpoint_every is not None:
+        saves = out / CHECKPOINT_DIR
+        args.checkpoint_dir = str(saves)
+        if (saves / "checkpoint.json").exists() and not args.force:
+            raise FinkenError(f"{saves} holds the checkpoint of another run; use --force or choose another --out")
     check_collisions(args, [out / name for name in scenario.outputs])
     created = missing_directories([out] + ([Path(args.record).parent] if args.record else []))
     written: list[Path] = []
     try:
         with terminate_as_interrupt() as terminated:
-            episode = _run(scenario, args, notes, terminated)
-            episode.close()
-            if len(episode.log):
-                written = _write(scenario, episode, out)
+            if args.headless:
+                episode = Episode(scenario, args.seed, duration=args.duration or scenario.duration,
+                                  record=args.record, force=args.force)  # fmt: skip
+                _say(args.quiet, notes)
+                _run_headless(episode, args, terminated, saves, args.checkpoint_every)
+            else:
+                episode = _run_live(scenario, args, notes)
+            written = _close_and_write(scenario, episode, out, saves)
         return _finish(scenario, episode, written, args.quiet, terminated)
     finally:
         if not written:
             remove_empty(created)
 
 
-def _run(scenario: Scenario, args: argparse.Namespace, notes: list[str], terminated: Termination) -> Episode:
-    """The episode, run headless or live; an error mid-run is kept in ``episode.error``."""
-    if not args.headless:
-        return _run_live(scenario, args, notes)
-    episode = Episode(scenario, args.seed, duration=args.duration or scenario.duration, record=args.record,
-                      force=args.force)  # fmt: skip
-    _say(args.quiet, notes)
+def _run_headless(
+    episode: Episode, args: argparse.Namespace, terminated: Termination, saves: Path | None, every: float | None
+) -> None:
+    """Run to the end, saving a checkpoint every ``every`` simulated seconds and when stopped between steps.
+
+    An error mid-run is kept in ``episode.error`` (what was simulated is still written).
+    """
     terminated.stop = episode.stop
+    record = str(episode.recorder.path) if episode.recorder is not None else None
+    on_step = None
+    if saves is not None and every is not None:
+        period = max(1, round(every / episode.sim.control_dt))
+
+        def on_step(episode: Episode) -> None:
+            if episode.steps % period == 0 and not episode.at_end:
+                checkpoint.save(episode, saves, record=record, every=every)
+
     try:
-        episode.run(progress=not args.quiet)
+        episode.run(progress=not args.quiet, on_step=on_step)
     except FinkenError:
         if not len(episode.log) and episode.recorder is not None:
             episode.recorder.abort()  # nothing simulated: nothing to keep
-    return episode
+        return
+    if saves is not None and episode.interrupted and not episode.at_end:
+        checkpoint.save(episode, saves, record=record, every=every)  # stopped between two steps: resume from here
+
+
+def _close_and_write(scenario: Scenario, episode: Episode, out: Path, saves: Path | None) -> list[Path]:
+    episode.close()
+    written = _write(scenario, episode, out) if len(episode.log) else []
+    if saves is not None and (saves / "checkpoint.json").exists():
+        checkpoint.mark_outputs(saves, episode.status if written else "none")
+    return written
+
+
+# --------------------------------------------------------------------- resuming
+#: Options that would make a resumed run another run.
+_FIXED_BY_CHECKPOINT = ("scenario", "config", "set", "record", "duration", "out")
+
+
+def resume(args: argparse.Namespace) -> int:
+    """``finken run --resume DIR``: continue a checkpointed run where it was saved, into DIR."""
+    out = Path(args.resume)
+    saves = out / CHECKPOINT_DIR
+    given = [name for name in _FIXED_BY_CHECKPOINT if getattr(args, name, None)]
+    given += [dest for dest, value in vars(args).items() if dest.startswith("p.") and value is not None]
+    if args.seed or args.rest or given:
+        what = given[0] if given else "seed" if args.seed else " ".join(args.rest)
+        option = what if what.startswith("-") or " " in what else "--" + what.removeprefix("p.").replace("_", "-")
+        raise FinkenError(f"--resume continues the run as it was saved; {option} cannot change it")
+    if not saves.is_dir():
+        raise FinkenError(f"{out} holds no checkpoint (no {saves}); it is written by finken run --checkpoint-every")
+    manifest = checkpoint.read_manifest(saves)
+    if manifest.get("outputs") == "complete":
+        raise FinkenError(f"the run in {out} is complete (its outputs are written); there is nothing to resume")
+    episode = checkpoint.resume(saves)
+    scenario = episode.scenario
+    existing = [out / name for name in scenario.outputs if (out / name).exists()]
+    if existing and manifest.get("outputs") == "none" and not args.force:
+        names = " and ".join(map(str, existing))
+        raise FinkenError(f"{names} {'was' if len(existing) == 1 else 'were'} not written by the checkpointed run; "
+                          "use --force to overwrite or move it away")  # fmt: skip
+    if not args.quiet:
+        print(f"finken: resuming {scenario.name} (seed {episode.seed}) at {episode.sim.time:.2f} s "
+              f"from {saves}", file=sys.stderr)  # fmt: skip
+    every = args.checkpoint_every or manifest.get("every")
+    written: list[Path] = []
+    with terminate_as_interrupt() as terminated:
+        _run_headless(episode, args, terminated, saves, every)
+        written = _close_and_write(scenario, episode, out, saves)
+    return _finish(scenario, episode, written, args.quiet, terminated)
 
 
 def _write(scenario: Scenario, episode: Episode, out: Path) -> list[Path]:
@@ -261,7 +340,10 @@ def _finish(scenario: Scenario, episode: Episode, written: list[Path], quiet: bo
             print(path)
         return code
     if episode.interrupted:
-        print(f"finken: {'interrupted' if terminated.number is None else 'terminated'} {stopped}", file=sys.stderr)
+        print(
+            f"finken: {'terminated' if terminated.number == signal.SIGTERM else 'interrupted'} {stopped}",
+            file=sys.stderr,
+        )
     _say(quiet, [f"finken: {note}" for note in episode.notes])
     if not len(episode.log):
         if episode.error is None:

@@ -1,8 +1,9 @@
 """SIGTERM (what ``timeout``, ``kill`` and cluster schedulers send) handled like Ctrl-C.
 
-Within :func:`terminate_as_interrupt` SIGTERM stops a headless run between two steps
-(:meth:`finken.episode.Episode.stop`: outputs written, recording closed and readable,
-nothing half-recorded); anywhere else (building, the live view) it raises
+Within :func:`terminate_as_interrupt` SIGTERM and Ctrl-C (SIGINT) stop a headless run
+between two steps (:meth:`finken.episode.Episode.stop`: outputs written, recording
+closed and readable, nothing half-recorded, a checkpoint that resumes exactly);
+anywhere else (building, the live view), and at a second Ctrl-C, they raise
 KeyboardInterrupt, which those already handle. The signal's number is kept so the
 command can exit with 128 + it, as a shell expects.
 """
@@ -34,14 +35,17 @@ def terminate_as_interrupt() -> Iterator[Termination]:
 
     def handler(number: int, _frame) -> None:
         if termination.number is not None:
-            return  # a second SIGTERM while the outputs are written: finish writing them
+            if number == signal.SIGINT:
+                raise KeyboardInterrupt  # Ctrl-C again: stop now
+            return  # SIGTERM again while the outputs are written: finish writing them
         termination.number = number
         if termination.stop is None:
             raise KeyboardInterrupt
         termination.stop()
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous = {number: signal.signal(number, handler) for number in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield termination
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for number, old in previous.items():
+            signal.signal(number, old)
