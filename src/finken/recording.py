@@ -291,7 +291,9 @@ class Recorder:
         name = f"part-{self.parts:06d}.parquet"
         temporary = directory / f".{name}.tmp"  # hidden: dataset readers skip it
         try:
-            pq.write_table(table, temporary, compression="lz4", row_group_size=max(1, table.num_rows))
+            pq.write_table(
+                table, temporary, compression="none", use_dictionary=False, row_group_size=max(1, table.num_rows)
+            )
             os.replace(temporary, directory / name)
             self.parts += 1
         except (OSError, pa.ArrowException) as error:
