@@ -123,13 +123,14 @@ def _wait_for_parts(record, count, process, limit=240.0):
     raise AssertionError(f"no {count} parts in {limit} s")
 
 
-def test_sigterm_is_handled_like_ctrl_c(tmp_path):
+@pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_is_handled_like_ctrl_c(tmp_path, number):
     record = tmp_path / "run.parquet"
     process = _start(tmp_path, "--duration", "600", "--out", "out", "--record", str(record))
     _wait_for_parts(record, 3, process)
-    process.send_signal(signal.SIGTERM)
+    process.send_signal(number)
     stdout, stderr = process.communicate(timeout=120)
-    assert process.returncode == 128 + signal.SIGTERM, stderr
+    assert process.returncode == 128 + number, stderr
     table = rows(tmp_path / "out" / "timeseries.csv")
     recording = load_recording(record)
     assert recording.metadata.status == "interrupted" and not partial_path(record).exists()
