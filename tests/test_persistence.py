@@ -154,3 +154,13 @@ def test_a_killed_recording_is_readable_up_to_its_last_flush(tmp_path):
     code, _, err = run_cli("run", "--headless", "--duration", "0.5", "--out", str(tmp_path / "o2"),
                            "--record", str(record))  # fmt: skip
     assert code == 2 and "partial" in err and "--force" in err
+
+
+def test_bench_recording_compares_the_two_flush_rules():
+    from finken.bench import recording
+
+    result = recording.run((4,), quick=True)["finkens"]["4"]
+    parts, groups = result["parts"], result["groups"]
+    assert parts["rows"] == groups["rows"] == 4 * 201 and parts["bytes"] > 0
+    assert parts["parts"] == 10 and groups["parts"] == 1  # every simulated second, or at the end
+    assert parts["record_share"] > 0 and groups["record_share"] > 0

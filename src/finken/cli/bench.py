@@ -85,6 +85,12 @@ def _viewer(args) -> dict:
     return viewer.run(args.finkens or (100, 1000), quick=args.quick)
 
 
+def _recording(args) -> dict:
+    from ..bench import recording
+
+    return recording.run(args.finkens or (4, 100), quick=args.quick)
+
+
 BENCHMARKS = {
     "core": _core,
     "peers": _peers,
@@ -96,6 +102,7 @@ BENCHMARKS = {
     "floor": _floor,
     "heuristics": _heuristics,
     "sonar": _sonar,
+    "recording": _recording,
 }
 
 
