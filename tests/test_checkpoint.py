@@ -179,3 +179,18 @@ def test_resume_refuses_what_would_change_the_run_or_overwrite_files(tmp_path, m
     with pytest.raises(SystemExit) as refused, contextlib.redirect_stderr(io.StringIO()) as err:
         main(["run", "--headless", "--duration", "1", "--checkpoint-every", "0"])
     assert refused.value.code == 2 and "--checkpoint-every" in err.getvalue()
+
+
+def test_a_run_that_cannot_be_saved_is_refused_before_it_runs(tmp_path):
+    scenario = tmp_path / "closure.py"
+    scenario.write_text(
+        "from finken.scenarios.swarm import SwarmScenario\n"
+        "class Closure(SwarmScenario):\n"
+        "    name = 'closure'\n"
+        "    def controller(self):\n"
+        "        return lambda sim: None\n"
+    )
+    code, _, err = run_cli("run", f"{scenario}:Closure", "--headless", "--duration", "2", "--checkpoint-every", "1",
+                           "--out", str(tmp_path / "out"), "--record", str(tmp_path / "rec" / "r.parquet"))  # fmt: skip
+    assert code == 2 and "cannot be saved" in err and "closure" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["closure.py"]

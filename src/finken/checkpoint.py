@@ -35,7 +35,7 @@ from .errors import FinkenError
 from .outputs import write_atomically
 from .version import __version__
 
-__all__ = ["CHECKPOINT_DIR", "Manifest", "load", "mark_outputs", "read_manifest", "resume", "save"]
+__all__ = ["CHECKPOINT_DIR", "Manifest", "check", "load", "mark_outputs", "read_manifest", "resume", "save"]
 
 #: The checkpoint directory inside a run's output directory.
 CHECKPOINT_DIR = "checkpoint"
@@ -58,10 +58,7 @@ def save(
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise FinkenError(f"cannot create checkpoint directory {directory}: {error.strerror or error}") from None
-    try:
-        blob = pickle.dumps(episode, protocol=pickle.HIGHEST_PROTOCOL)
-    except (pickle.PicklingError, TypeError, AttributeError) as error:
-        raise FinkenError(f"this episode cannot be checkpointed (its state does not pickle: {error})") from None
+    blob = _pickle(episode)
     previous = read_manifest(directory) if (directory / MANIFEST).exists() else {}
     manifest = {
         "finken_version": __version__,
@@ -78,6 +75,21 @@ def save(
     write_atomically(directory / PICKLE, lambda path: path.write_bytes(blob))
     write_atomically(directory / MANIFEST, lambda path: path.write_text(json.dumps(manifest, indent=2) + "\n"))
     return directory
+
+
+def check(episode: Episode) -> None:
+    """Refuse (FinkenError) an episode that cannot be checkpointed, e.g. a controller that is a closure."""
+    _pickle(episode)
+
+
+def _pickle(episode: Episode) -> bytes:
+    try:
+        return pickle.dumps(episode, protocol=pickle.HIGHEST_PROTOCOL)
+    except (pickle.PicklingError, TypeError, AttributeError) as error:
+        raise FinkenError(
+            f"--checkpoint-every: this run cannot be saved (its state does not pickle: {error}); "
+            "a controller must be an object of a module-level class, not a closure"
+        ) from None
 
 
 def mark_outputs(directory: str | os.PathLike[str], status: str) -> None:

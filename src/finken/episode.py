@@ -187,8 +187,9 @@ class Episode:
                 if self.steps % 20 == 1:
                     shown = {name: f"{row[name]:.2f}" for name in series[:2] if name in row}
                     bar.set_postfix(t=f"{self.sim.time:.0f}s", finkens=self.sim.finken_count, **shown, refresh=False)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # possibly in the middle of a step
             self.interrupted = True
+            self._stop = False
         except FinkenError as error:
             self.error = error
             raise
@@ -220,6 +221,11 @@ class Episode:
         self.recorder = Recorder(
             path, self.sim, to_dict(scenario.parameters), scenario.name, reference=scenario.reference, resume=True
         )
+
+    @property
+    def stopped_between_steps(self) -> bool:
+        """:meth:`run` ended at a :meth:`stop`, after a whole step (a checkpoint of it resumes exactly)."""
+        return self.interrupted and self._stop
 
     def stop(self) -> None:
         """Ask :meth:`run` to stop after the step under way, as interrupted (SIGTERM; any thread)."""

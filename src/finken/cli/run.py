@@ -251,6 +251,12 @@ def _run_headless(
     on_step = None
     if saves is not None and every is not None:
         period = max(1, round(every / episode.sim.control_dt))
+        try:  # a controller that cannot be saved is refused now, not at the first checkpoint
+            checkpoint.check(episode)
+        except FinkenError:
+            if episode.recorder is not None:
+                episode.recorder.abort()
+            raise
 
         def on_step(episode: Episode) -> None:
             if episode.steps % period == 0 and not episode.at_end:
@@ -262,7 +268,7 @@ def _run_headless(
         if not len(episode.log) and episode.recorder is not None:
             episode.recorder.abort()  # nothing simulated: nothing to keep
         return
-    if saves is not None and episode.interrupted and not episode.at_end:
+    if saves is not None and episode.stopped_between_steps and not episode.at_end:
         checkpoint.save(episode, saves, record=record, every=every)  # stopped between two steps: resume from here
 
 
