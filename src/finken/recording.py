@@ -52,7 +52,7 @@ Files are never half-written under their real name, and a run killed outright
 keeps what was flushed: rows go, in whole steps, to complete small Parquet files
 ``<path>.partial/part-NNNNNN.parquet`` (each written to a hidden temporary name and
 renamed), at least every simulated second (``flush_every``) and every
-``rows_per_group`` rows; :meth:`Recorder.close` merges them into ``path`` (row
+16 384 rows (about 6 MB, ``flush_rows``); :meth:`Recorder.close` merges them into ``path`` (row
 groups of up to ``rows_per_group`` rows, the footer with ``finken.status``) and
 removes the directory. After SIGKILL, ``<path>.partial`` is a Parquet dataset that
 ``pandas.read_parquet`` reads as it is, and :func:`load_recording` (so ``finken
@@ -138,6 +138,8 @@ COLUMNS = tuple(SCHEMA.names)
 _REQUIRED_KEYS = ("finken.version", "finken.seed", "finken.scene", "finken.control_dt", "finken.physics_dt")
 #: Rows buffered before a row group is written (always whole steps).
 DEFAULT_ROWS_PER_GROUP = 65536
+#: Rows buffered at most before they are flushed to a part file (about 6 MB; always whole steps).
+DEFAULT_FLUSH_ROWS = 16384
 #: Simulated seconds between flushes of the buffered steps to a part file.
 DEFAULT_FLUSH_EVERY = 1.0
 #: Status of a recording read from its part files (the run never closed it).
@@ -191,6 +193,7 @@ class Recorder:
         self.path = Path(path)
         self.partial = partial_path(self.path)
         self.rows_per_group = max(1, int(rows_per_group))
+        self.flush_rows = min(self.rows_per_group, DEFAULT_FLUSH_ROWS)
         self.flush_every = float(flush_every)
         self.rows = 0
         self.steps = 0
@@ -278,7 +281,7 @@ class Recorder:
         self.rows += n
         self.steps += 1
         self._last_step = step
-        if self._buffered >= self.rows_per_group or sim.time - self._flushed_time >= self.flush_every - 1e-9:
+        if self._buffered >= self.flush_rows or sim.time - self._flushed_time >= self.flush_every - 1e-9:
             self._flushed_time = sim.time
             self.flush()
 

@@ -7,7 +7,7 @@ so a busy machine slows both alike. Two recorders take turns on identical runs:
 
 * ``parts``: the recorder as it is — complete part files every simulated second
   (readable after SIGKILL), merged into one file on close;
-* ``groups``: the same recorder flushing only every 65 536 rows (no parts every
+* ``groups``: the same recorder flushing only every 16 384 rows (no parts every
   second, close merges a few big parts): what flushing every second adds.
 
 ``record_share`` is (record + close) / step: the recording's cost relative to the
