@@ -170,6 +170,10 @@ def test_resume_refuses_what_would_change_the_run_or_overwrite_files(tmp_path, m
             run_cli(*RUNS["swarm"], "--duration", "3", "--out", str(tmp_path / "cut"), "--checkpoint-every", "0.5")
     code, _, err = run_cli("run", "--resume", str(tmp_path / "cut"), "--set", "height.value=2")
     assert code == 2 and "--resume" in err and "--set" in err
+    code, _, err = run_cli("run", "--resume", str(tmp_path / "cut"), "--finkens", "7")
+    assert code == 2 and "--finkens cannot change it" in err
+    code, _, err = run_cli("run", "landscape", "--resume", str(tmp_path / "cut"))  # never the live view
+    assert code == 2 and "a scenario cannot change it" in err
     (tmp_path / "cut" / "timeseries.csv").write_text("the user's own file")  # not written by the run
     code, _, err = run_cli("run", "--resume", str(tmp_path / "cut"))
     assert code == 2 and "timeseries.csv" in err and "--force" in err

@@ -206,9 +206,9 @@ def output_directory(scenario: Scenario, args: argparse.Namespace, extra: list[s
 # --------------------------------------------------------------------- running
 def run(args: argparse.Namespace) -> int:
     """``finken run``: 0; 130 when interrupted, 143 on SIGTERM, 2 when an error stopped it (outputs still written)."""
+    cls = _scenario_arguments(args)
     if args.resume is not None:
         return resume(args)
-    cls = _scenario_arguments(args)
     parameters, notes = scenario_parameters(cls, args)
     scenario = cls(parameters)
     if args.checkpoint_every is not None and not args.headless:
@@ -289,12 +289,16 @@ def resume(args: argparse.Namespace) -> int:
     """``finken run --resume DIR``: continue a checkpointed run where it was saved, into DIR."""
     out = Path(args.resume)
     saves = out / CHECKPOINT_DIR
-    given = [name for name in _FIXED_BY_CHECKPOINT if getattr(args, name, None)]
+    given = [f"--{name}" for name in _FIXED_BY_CHECKPOINT if getattr(args, name, None)]
     given += [dest for dest, value in vars(args).items() if dest.startswith("p.") and value is not None]
-    if args.seed or args.rest or given:
-        what = given[0] if given else "seed" if args.seed else " ".join(args.rest)
-        option = what if what.startswith("-") or " " in what else "--" + what.removeprefix("p.").replace("_", "-")
-        raise FinkenError(f"--resume continues the run as it was saved; {option} cannot change it")
+    if args.seed:
+        given.append("--seed")
+    if given:
+        what = "a scenario" if given[0] == "--scenario" else given[0]
+        if what.startswith("p."):
+            cls = scenarios.load(args.scenario or DEFAULT)
+            what = params.leaves(cls.Parameters)[what[2:]][1].option
+        raise FinkenError(f"--resume continues the run as it was saved; {what} cannot change it")
     if not saves.is_dir():
         raise FinkenError(f"{out} holds no checkpoint (no {saves}); it is written by finken run --checkpoint-every")
     manifest = checkpoint.read_manifest(saves)
