@@ -93,6 +93,7 @@ class Episode:
         self.wall_time = 0.0
         self._pending_adds = 0
         self._stop = False
+        self._finished = False
         scenario.begin(self)
         self.recorder = None
         if record is not None:
@@ -232,9 +233,15 @@ class Episode:
         self._stop = True
 
     def close(self) -> None:
-        """Finish the recording, with the run's :attr:`status`."""
-        if self.recorder is not None:
-            self.recorder.close(status=self.status)
+        """End the episode: the scenario's :meth:`~finken.scenario.Scenario.finish` (once), then the recording,
+        with the run's :attr:`status`."""
+        try:
+            if not self._finished:
+                self._finished = True
+                self.scenario.finish(self)
+        finally:
+            if self.recorder is not None:
+                self.recorder.close(status=self.status)
 
     def summary(self) -> dict[str, Any]:
         return self.scenario.summary(self)
