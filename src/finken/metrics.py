@@ -21,12 +21,14 @@ wall (a wall's face or its top).
 from __future__ import annotations
 
 import csv
+import math
 from dataclasses import dataclass
 from os import PathLike
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from .compiled import kernel, numpy_sum, small_kernel
 
 __all__ = [
     "COLUMNS",
@@ -45,7 +47,7 @@ __all__ = [
     "swarm_summary",
 ]
 
-#: Below this many finkens all pairs (n² distances) are cheaper than a k-d tree.
+#: Below this many finkens all pairs (n² distances) are cheaper than a grid.
 _ALL_PAIRS_BELOW = 64
 
 
@@ -53,20 +55,99 @@ _ALL_PAIRS_BELOW = 64
 def nearest_neighbour_distances(positions: Any) -> np.ndarray:
     """(n,) centre-to-centre distance from each finken to its nearest other finken.
 
-    ``positions`` is (n, 3) (or (n, 2)). A lone finken has no neighbour: ``inf``.
-    Small swarms use all pairs; from :data:`_ALL_PAIRS_BELOW` finkens on a
-    ``scipy.spatial.cKDTree`` (about n·log n).
+    ``positions`` is (n, 3) (or (n, 2)). A lone finken has no neighbour: ``inf``; a NaN
+    position (a diverged world) makes every distance NaN. One compiled pass: all pairs
+    for small swarms, else a grid searched ring by ring around each finken (about
+    linear time at a fixed density); each distance is
+    √(Δx² + Δy² + Δz²) summed in that order, what ``np.linalg.norm`` and
+    ``scipy.spatial.cKDTree`` give, bit for bit.
     """
     p = np.asarray(positions, dtype=float)
-    n = len(p)
-    if n < 2:
-        return np.full(n, np.inf)
-    if n < _ALL_PAIRS_BELOW:
-        d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
-        np.fill_diagonal(d, np.inf)
-        return d.min(axis=1)
-    distances, _ = cKDTree(p).query(p, k=2)
-    return distances[:, 1]
+    nearest = np.empty(len(p))
+    _nearest(p, nearest)
+    return nearest
+
+
+@small_kernel
+def _distance(p, i, j):  # pragma: no cover - compiled
+    total = 0.0
+    for k in range(p.shape[1]):
+        d = p[i, k] - p[j, k]
+        total = d * d if k == 0 else total + d * d
+    return math.sqrt(total)
+
+
+@small_kernel
+def _grid_index(x, origin, size, count):  # pragma: no cover - compiled
+    c = (x - origin) / size
+    if not c >= 0.0:
+        return 0
+    return min(int(c), count - 1)
+
+
+@small_kernel
+def _all_pairs(p, nearest):  # pragma: no cover - compiled
+    n = p.shape[0]
+    for i in range(n):
+        best = math.inf
+        for j in range(n):
+            if j != i:
+                d = _distance(p, i, j)
+                if np.isnan(d):
+                    best = np.nan
+                    break
+                best = min(best, d)
+        nearest[i] = best
+
+
+@kernel
+def _nearest(p, nearest):  # pragma: no cover - compiled
+    """Each row's distance to its nearest other row (inf alone; all NaN if any position is NaN)."""
+    n = p.shape[0]
+    finite = True
+    for i in range(n):
+        for k in range(p.shape[1]):
+            finite = finite and math.isfinite(p[i, k])
+    if n < _ALL_PAIRS_BELOW or not finite:  # a diverged world is not worth a grid
+        _all_pairs(p, nearest)
+        return
+    # A grid over the horizontal bounding box, about one finken per cell, each cell a linked list.
+    x0, x1, y0, y1 = p[0, 0], p[0, 0], p[0, 1], p[0, 1]
+    for i in range(n):
+        x0, x1, y0, y1 = min(x0, p[i, 0]), max(x1, p[i, 0]), min(y0, p[i, 1]), max(y1, p[i, 1])
+    size = max(math.sqrt(max(x1 - x0, 1e-9) * max(y1 - y0, 1e-9) / n), (x1 - x0) / 2048, (y1 - y0) / 2048, 1e-9)
+    nx, ny = int((x1 - x0) / size) + 1, int((y1 - y0) / size) + 1
+    head = np.full(nx * ny, -1, np.int64)
+    after = np.empty(n, np.int64)
+    cell = np.empty(n, np.int64)
+    for i in range(n):
+        c = _grid_index(p[i, 0], x0, size, nx) * ny + _grid_index(p[i, 1], y0, size, ny)
+        cell[i], after[i], head[c] = c, head[c], i
+    for i in range(n):
+        cx, cy = cell[i] // ny, cell[i] % ny
+        best = math.inf
+        ring = 0
+        while True:  # the cells at Chebyshev distance `ring` from i's cell
+            for gx in range(max(cx - ring, 0), min(cx + ring, nx - 1) + 1):
+                edge = gx == cx - ring or gx == cx + ring
+                step = 1 if edge else 2 * ring
+                gy = cy - ring
+                while gy <= cy + ring:
+                    if 0 <= gy < ny:
+                        j = head[gx * ny + gy]
+                        while j >= 0:
+                            if j != i:
+                                d = _distance(p, i, j)
+                                best = min(best, d)
+                            j = after[j]
+                    gy += step if step > 0 else 1
+            # Anything in a farther ring is more than ring · size away.
+            if not (best > ring * size) or (
+                cx - ring <= 0 and cy - ring <= 0 and cx + ring >= nx - 1 and cy + ring >= ny - 1
+            ):
+                break
+            ring += 1
+        nearest[i] = best
 
 
 def has_neighbour_within(positions: Any, reach: float) -> np.ndarray:
@@ -167,6 +248,10 @@ class ContactEvents:
     touching: np.ndarray  # ids of the finkens in any contact now
 
 
+_NO_EVENTS = ContactEvents(0, 0, 0, np.zeros(0, dtype=np.int64))
+_NO_EVENTS.touching.flags.writeable = False
+
+
 class ContactTracker:
     """New contacts, step by step: the rule every count of collisions in finken uses.
 
@@ -185,6 +270,8 @@ class ContactTracker:
 
     def update(self, contacts: Any, ids: Any, positions: Any) -> ContactEvents:
         """The events of one step from ``Simulation.contacts()`` and the finkens' rows."""
+        if len(contacts) == 0 and not (len(self._pairs) or len(self._walls) or len(self._floors)):
+            return _NO_EVENTS  # nothing touches, as before: most steps of most swarms
         pairs = finken_pairs(contacts)
         keys = (pairs[:, 0] << 32) | pairs[:, 1]
         floors, walls = surface_contacts(contacts, ids, positions, self.radius)
@@ -212,21 +299,32 @@ class MetricLog:
 
     def __init__(self, capacity: int = 1024) -> None:
         self._capacity = max(int(capacity), 1)
-        self._data: dict[str, np.ndarray] = {}
+        self._names: tuple[str, ...] = ()
+        self._keys = {}.keys()
+        self._table = np.zeros((0, 0))  # one row per step, one column per name
         self._integers: set[str] = set()
         self._size = 0
 
+    # A checkpoint pickles the log; a dict's key view does not pickle, the names do.
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_keys"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._keys = dict.fromkeys(self._names).keys()
+
     def append(self, row: dict[str, float]) -> None:
-        if not self._data:
-            self._data = {name: np.zeros(self._capacity) for name in row}
+        if not self._names:
+            self._names, self._keys = tuple(row), row.keys()
+            self._table = np.zeros((self._capacity, len(row)))
             self._integers = {name for name, value in row.items() if isinstance(value, (bool, int, np.integer))}
-        elif row.keys() != self._data.keys():
-            raise ValueError(f"a metric row has the keys {list(row)}, the log {list(self._data)}")
-        if self._size == len(next(iter(self._data.values()))):
-            for name, values in self._data.items():
-                self._data[name] = np.concatenate([values, np.zeros(len(values))])
-        for name, value in row.items():
-            self._data[name][self._size] = value
+        elif row.keys() != self._keys:
+            raise ValueError(f"a metric row has the keys {list(row)}, the log {list(self._names)}")
+        if self._size == len(self._table):
+            self._table = np.concatenate([self._table, np.zeros_like(self._table)])
+        self._table[self._size] = [row[name] for name in self._names]
         self._size += 1
 
     def __len__(self) -> int:
@@ -234,22 +332,22 @@ class MetricLog:
 
     @property
     def names(self) -> tuple[str, ...]:
-        return tuple(self._data)
+        return self._names
 
     def __contains__(self, name: str) -> bool:
-        return name in self._data
+        return name in self._names
 
     def __getitem__(self, name: str) -> np.ndarray:
         """One column (a read-only view), e.g. ``log["sse"]``."""
-        if name not in self._data:
-            raise KeyError(f"no column {name!r}; columns: {', '.join(self._data)}")
-        view = self._data[name][: self._size]
+        if name not in self._names:
+            raise KeyError(f"no column {name!r}; columns: {', '.join(self._names)}")
+        view = self._table[: self._size, self._names.index(name)]
         view.flags.writeable = False
         return view
 
     def columns(self) -> dict[str, np.ndarray]:
         """All columns as a dict of arrays (copies), in order."""
-        return {name: self[name].copy() for name in self._data}
+        return {name: self[name].copy() for name in self._names}
 
     def to_csv(self, path: str | PathLike[str]) -> None:
         """Write a header row (the column names) and one row per step."""
@@ -298,12 +396,16 @@ def swarm_row(
     """One step of the swarm scene's metrics (:data:`COLUMNS`) from plain data.
 
     Height errors are ``|z − target|``; nearest-neighbour distances are centre to
-    centre (``inf`` while a finken is alone, NaN with no finkens).
+    centre (``inf`` while a finken is alone, NaN with no finkens). One compiled pass
+    forms the means, extremes and ``aggregated`` as the numpy functions above do, bit
+    for bit; the nearest neighbours are found once.
     """
-    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     n = len(positions)
-    height = np.abs(height_errors(positions, target_height))
-    nn = nearest_neighbour_distances(positions)
+    numbers = np.empty(5)  # height error mean, max; nearest neighbour mean, min; aggregated
+    nearest = np.empty(n)
+    _nearest(positions, nearest)
+    _swarm_numbers(positions, nearest, float(target_height), sensor_range + radius, numbers)
     return {
         "time_s": float(time),
         "finkens": n,
@@ -312,12 +414,45 @@ def swarm_row(
         "new_finken_finken_contacts": events.new_finken_finken,
         "new_finken_wall_contacts": events.new_finken_wall,
         "new_finken_floor_contacts": events.new_finken_floor,
-        "height_error_mean_m": float(height.mean()) if n else np.nan,
-        "height_error_max_m": float(height.max()) if n else np.nan,
-        "nn_distance_mean_m": float(nn.mean()) if n else np.nan,
-        "nn_distance_min_m": float(nn.min()) if n else np.nan,
-        "aggregated": int(aggregated(positions, sensor_range, radius)),
+        "height_error_mean_m": float(numbers[0]),
+        "height_error_max_m": float(numbers[1]),
+        "nn_distance_mean_m": float(numbers[2]),
+        "nn_distance_min_m": float(numbers[3]),
+        "aggregated": int(numbers[4]),
     }
+
+
+@small_kernel
+def _nan_max(a, n, sign):  # pragma: no cover - compiled
+    """max (sign 1) or min (sign −1) of a[:n] as np.max/np.min: NaN if any is NaN."""
+    best = a[0]
+    for k in range(n):
+        if np.isnan(a[k]):
+            return np.nan
+        if sign * a[k] > sign * best:
+            best = a[k]
+    return best
+
+
+@kernel
+def _swarm_numbers(p, nearest, target, reach, out):  # pragma: no cover - compiled
+    """What :func:`swarm_row` reports from positions and their nearest neighbours, as numpy forms it."""
+    n = p.shape[0]
+    if n == 0:
+        out[:4] = np.nan
+        out[4] = 0.0
+        return
+    height = np.empty(n)
+    for k in range(n):
+        height[k] = abs(p[k, 2] - target)
+    out[0] = numpy_sum(height, n) / n
+    out[1] = _nan_max(height, n, 1.0)
+    out[2] = numpy_sum(nearest, n) / n
+    out[3] = _nan_max(nearest, n, -1.0)
+    aggregated = n >= 2
+    for k in range(n):
+        aggregated = aggregated and nearest[k] <= reach
+    out[4] = 1.0 if aggregated else 0.0
 
 
 def swarm_summary(log: MetricLog, take_off: float = 2.0, settle: float = 10.0, tail: float = 10.0) -> dict[str, Any]:
