@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from .airframe import Airframe, AttitudeController
+from .checks import INT64_MAX, MAGNITUDE, integer, real, reals, show
 from .compiled import kernel
 from .errors import FinkenError
 from .frames import SENSOR_NAMES, euler_row, finish_euler, quat_from_euler
@@ -33,6 +34,9 @@ PLACEMENT_RANGE = 4
 PLACEMENT_CLEARANCE = 0.4
 PLACEMENT_HEIGHT = 2.5
 HIT_NAMES = {HIT_NONE: None, HIT_FLOOR: "floor", HIT_WALL: "wall", HIT_FINKEN: "finken"}
+#: The commands, their columns and their accepted ranges (angles wrap, so any finite one flies).
+COMMANDS = ("pitch", "roll", "yaw", "throttle")
+THROTTLE_RANGE = (0.0, 100.0)
 
 #: A controller is called once per control step before the airframe acts.
 Controller = Callable[["Simulation"], None]
@@ -162,11 +166,11 @@ class Simulation:
         controller: Controller | None = None,
         threads: int | None = None,
     ) -> None:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-            raise FinkenError(f"seed = {seed!r} must be an integer")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):  # not even 1.0
+            raise FinkenError(f"seed = {show(seed)} must be an integer from 0 to {INT64_MAX}")
+        seed = integer("seed", seed, low=0, high=INT64_MAX, why="it seeds numpy's generator")
         for key, value in (("control_dt", control_dt), ("physics_dt", physics_dt)):
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
-                raise FinkenError(f"{key} = {value!r} must be a positive number of seconds")
+            real(key, value, low=0, above=True, why="a positive number of seconds")
         substeps = control_dt / physics_dt
         if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
             raise FinkenError(f"control_dt = {control_dt} must be a whole multiple of physics_dt = {physics_dt}")
@@ -202,6 +206,7 @@ class Simulation:
         self.threads = threads
         if self.scene.finkens:  # one call: one pool of the right size, ids 0, 1, … in scene order
             placements = self.scene.finkens
+            self._check_clearance(np.array([p.position for p in placements], dtype=float))
             self.add_finkens(np.array([p.position for p in placements], dtype=float), [p.yaw for p in placements])
 
     # ----------------------------------------------------------------- finkens
@@ -252,23 +257,36 @@ class Simulation:
         """Add a finken at rest and return its id; ``position=None`` uses the original rule."""
         if position is None:
             position = self.placement_position()
-        return int(self.add_finkens([position], [yaw])[0])
+        return int(self.add_finkens([position], [real("yaw", yaw, why="degrees")])[0])
 
     def add_finkens(self, positions: Any, yaws: Any = None) -> np.ndarray:
-        """Add several finkens at once (one model rebuild at most); returns their ids."""
+        """Add several finkens at once (one model rebuild at most); returns their ids.
+
+        Each position must be inside the room (:meth:`Scene.check_position`) and at
+        least one collision radius from every finken and every other new position:
+        finkens piled onto each other make MuJoCo push them apart explosively (or run
+        out of contact memory).
+        """
         radius = self.airframe.collision_radius
+        if isinstance(positions, (str, bytes)) or not hasattr(positions, "__len__"):
+            raise FinkenError(f"positions = {show(positions)} must be a list of (x, y, z)")
         if isinstance(positions, np.ndarray) and positions.ndim == 2 and positions.dtype.kind in "iuf":
             positions = self.scene.check_positions(positions, radius)  # at once
         else:
             positions = [self.scene.check_position(p, radius) for p in positions]
         count = len(positions)
-        yaws = np.zeros(count) if yaws is None else np.asarray(yaws, dtype=float).reshape(count)
-        if not np.all(np.isfinite(yaws)):
-            raise FinkenError(f"yaw = {yaws.tolist()} must be finite")
+        if yaws is None:
+            yaws = np.zeros(count)
+        else:
+            yaws = reals("yaw", yaws, what="numbers (degrees)").reshape(-1)
+            if len(yaws) != count:
+                raise FinkenError(f"yaw has {len(yaws)} values for {count} positions")
+        points = np.array(positions, dtype=float).reshape(count, 3)
+        self._check_overlap(points)
         slots = self.world.free_slots(count)
         self._grow_slot_state()
         quats = quat_from_euler(np.zeros(count), np.zeros(count), yaws)
-        self.world.activate(slots, np.array(positions).reshape(count, 3), quats)
+        self.world.activate(slots, points, quats)
         self.attitude.reset(slots)
         self._commands[slots] = (0.0, 0.0, 0.0, 0.0)
         self._commands[slots, 2] = yaws
@@ -279,6 +297,63 @@ class Simulation:
         self._slots = np.concatenate([self._slots, slots])
         self._forget()
         return ids
+
+    def _check_overlap(self, points: np.ndarray) -> None:
+        """A FinkenError if a new position is within one collision radius of a finken or another new one."""
+        if not len(points):
+            return
+        radius = self.airframe.collision_radius
+        if len(points) <= 16:  # one or a few new finkens (SPACE, a schedule): no tree to build
+            gaps = np.linalg.norm(points[None, :, :] - points[:, None, :], axis=2)
+            pairs = [(int(a), int(b)) for a, b in np.argwhere(np.triu(gaps < radius, k=1))]
+        else:
+            from scipy.spatial import cKDTree  # imported only for big batches: it takes a while
+
+            pairs = sorted(cKDTree(points).query_pairs(radius, output_type="set"))
+        if pairs:
+            a, b = pairs[0]
+            raise FinkenError(
+                f"finken positions {tuple(points[a].tolist())} and {tuple(points[b].tolist())} are "
+                f"{np.linalg.norm(points[a] - points[b]):.3g} m apart: they must be at least {radius:g} m apart "
+                "(one collision radius; finkens inside each other are pushed apart explosively)"
+            )
+        if self.finken_count:
+            others = self.world.qpos[self._slots, :3]
+            if len(points) <= 16:
+                gaps = np.linalg.norm(others[None, :, :] - points[:, None, :], axis=2)
+                row = np.argmin(gaps, axis=1)
+                distance = gaps[np.arange(len(points)), row]
+            else:
+                from scipy.spatial import cKDTree
+
+                distance, row = cKDTree(others).query(points, distance_upper_bound=radius)
+            hit = np.flatnonzero(distance < radius)
+            if len(hit):
+                k = int(hit[0])
+                raise FinkenError(
+                    f"finken position {tuple(points[k].tolist())} is {distance[k]:.3g} m from finken "
+                    f"{int(self._ids[row[k]])} at {tuple(np.round(others[row[k]], 3).tolist())}: "
+                    f"finkens must be at least {radius:g} m apart (one collision radius; finkens inside each "
+                    "other are pushed apart explosively)"
+                )
+
+    def _check_clearance(self, placed: np.ndarray) -> None:
+        """A scene's placements (n, 3) must not touch: centres two collision radii apart."""
+        clearance = 2 * self.airframe.collision_radius
+        if len(placed) <= 64:
+            gaps = np.linalg.norm(placed[None, :, :] - placed[:, None, :], axis=2)
+            pairs = sorted((int(b), int(a)) for a, b in np.argwhere(np.triu(gaps < clearance, k=1)))
+        else:
+            from scipy.spatial import cKDTree
+
+            pairs = sorted((b, a) for a, b in cKDTree(placed).query_pairs(clearance, output_type="set"))
+        if pairs:
+            k, j = pairs[0]  # the first placement that meets an earlier one
+            raise FinkenError(
+                f"scene finkens[{k}] at {tuple(placed[k].tolist())} is {np.linalg.norm(placed[k] - placed[j]):.3g} m "
+                f"from finkens[{j}] at {tuple(placed[j].tolist())}: placed finkens must be at least "
+                f"{clearance:g} m apart (two collision radii), or they start inside each other"
+            )
 
     def remove_finken(self, finken_id: int) -> None:
         row = self._row(finken_id)
@@ -361,29 +436,35 @@ class Simulation:
 
         Angles in degrees, throttle in percent (0–100); None leaves one unchanged.
         """
-        for column, (name, value) in enumerate(
-            (("pitch", pitch), ("roll", roll), ("yaw", yaw), ("throttle", throttle))
-        ):
-            if value is None:
-                continue
-            value = np.asarray(value, dtype=float)
-            if value.ndim and value.shape != (self.finken_count,):
-                raise FinkenError(f"{name} has shape {value.shape}; expected a scalar or ({self.finken_count},)")
-            if not np.all(np.isfinite(value)):
-                raise FinkenError(f"{name} commands must be finite")
-            if name == "throttle" and (np.any(value < 0) or np.any(value > 100)):
-                raise FinkenError(f"throttle must be within 0–100 %, got {value.min()}–{value.max()}")
+        checked = []
+        for column, (name, value) in enumerate(zip(COMMANDS, (pitch, roll, yaw, throttle), strict=True)):
+            if value is not None:
+                value = _command(name, value)
+                if value.ndim and value.shape != (self.finken_count,):
+                    raise FinkenError(f"{name} has shape {value.shape}; expected a scalar or ({self.finken_count},)")
+                checked.append((column, value))
+        for column, value in checked:  # all or nothing
             self._commands[self._slots, column] = value
 
     def set_finken_commands(self, finken_id: int, **commands: float | None) -> None:
-        """Set one finken's commands (pitch, roll, yaw, throttle); None leaves one unchanged."""
+        """Set one finken's commands (pitch, roll, yaw, throttle); None leaves one unchanged.
+
+        Validated as :meth:`set_commands` is, all or nothing: a bad value changes no command.
+        """
         slot = self._slots[self._row(finken_id)]
-        for column, name in enumerate(("pitch", "roll", "yaw", "throttle")):
-            value = commands.pop(name, None)
+        unknown = sorted(set(commands) - set(COMMANDS))
+        if unknown:
+            raise FinkenError(f"unknown command {unknown[0]!r}; expected pitch, roll, yaw, throttle")
+        checked = []
+        for column, name in enumerate(COMMANDS):
+            value = commands.get(name)
             if value is not None:
-                self._commands[slot, column] = float(value)
-        if commands:
-            raise FinkenError(f"unknown command {next(iter(commands))!r}; expected pitch, roll, yaw, throttle")
+                value = _command(name, value)
+                if value.ndim:
+                    raise FinkenError(f"{name} = {value.tolist()!r} must be a single number for one finken")
+                checked.append((column, float(value)))
+        for column, value in checked:
+            self._commands[slot, column] = value
 
     def set_command_rows(self, commands: Any) -> None:
         """Set all four commands of every finken at once, as a behaviour does each step.
@@ -392,7 +473,10 @@ class Simulation:
         (percent, 0–100); a NaN leaves that command as it is. One compiled pass checks
         and writes them (:meth:`set_commands` takes one array per command).
         """
-        commands = np.asarray(commands, dtype=float)
+        try:
+            commands = np.asarray(commands, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise FinkenError(f"commands = {show(commands)} must be numbers, (n, 4)") from None
         if commands.shape != (self.finken_count, 4):
             raise FinkenError(f"commands have shape {commands.shape}; expected ({self.finken_count}, 4)")
         problem = _write_commands(self._commands, self._slots, commands)
@@ -400,7 +484,7 @@ class Simulation:
             column = problem - 1
             name = ("pitch", "roll", "yaw", "throttle")[column]
             if column < 3:
-                raise FinkenError(f"{name} commands must be finite")
+                raise FinkenError(f"{name} commands must be finite and at most {MAGNITUDE:g} in magnitude")
             values = commands[:, 3][~np.isnan(commands[:, 3])]
             raise FinkenError(f"throttle must be within 0–100 %, got {values.min()}–{values.max()}")
 
@@ -421,12 +505,17 @@ class Simulation:
         if outputs is None:
             self._rotor_outputs[:] = np.nan
             return
-        outputs = np.asarray(outputs, dtype=float)
+        try:
+            outputs = np.asarray(outputs, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise FinkenError(f"rotor outputs = {show(outputs)} must be numbers (or NaN rows)") from None
         if outputs.shape != (self.finken_count, 4):
             raise FinkenError(f"rotor outputs have shape {outputs.shape}; expected ({self.finken_count}, 4)")
         missing = np.isnan(outputs)
         if np.any(missing.any(axis=1) != missing.all(axis=1)) or not np.all(np.isfinite(outputs[~missing])):
             raise FinkenError("each finken's four rotor outputs must be all finite or all NaN (the attitude loop)")
+        if np.any(np.abs(outputs[~missing]) > MAGNITUDE):
+            raise FinkenError(f"rotor outputs must be at most {MAGNITUDE:g} in magnitude")
         self._rotor_outputs[self._slots] = outputs
 
     @property
@@ -549,6 +638,13 @@ class Simulation:
         return sim
 
 
+def _command(name: str, value: Any) -> np.ndarray:
+    """A command (scalar or array) checked: numbers, finite, throttle in percent, angles within ±1e9°."""
+    low, high = THROTTLE_RANGE if name == "throttle" else (-MAGNITUDE, MAGNITUDE)
+    unit = "percent" if name == "throttle" else "degrees"
+    return reals(name, value, low=low, high=high, what=f"a number ({unit}) or one per finken")
+
+
 def _frozen(ids: np.ndarray) -> np.ndarray:
     ids.flags.writeable = False
     return ids
@@ -582,7 +678,7 @@ def _write_commands(table, slots, commands):  # pragma: no cover - compiled
     for k in range(commands.shape[0]):
         for j in range(4):
             value = commands[k, j]
-            if np.isinf(value) or (j == 3 and (value < 0.0 or value > 100.0)):
+            if abs(value) > 1e9 or (j == 3 and (value < 0.0 or value > 100.0)):  # also ±inf; NaN: kept
                 return j + 1
     for k in range(commands.shape[0]):
         for j in range(4):
