@@ -94,8 +94,10 @@ class Episode:
         self.added = 0  # finkens added while running (a schedule, SPACE)
         self.notes: list[str] = []  # what the user should be told at the end
         self.interrupted = False
+        self.error: FinkenError | None = None  # what stopped the run, if an error did (run() re-raises it)
         self.wall_time = 0.0
         self._pending_adds = 0
+        self._stop = False
         self._finished = False
         scenario.begin(self)
         self.recorder = None
@@ -159,8 +161,13 @@ class Episode:
         return self._pending_adds
 
     # -------------------------------------------------------------------- run
-    def run(self, progress: bool = False) -> Episode:
-        """Step until the duration or a stop condition; Ctrl-C stops early (``interrupted``)."""
+    def run(self, progress: bool = False, on_step: Callable[[Episode], None] | None = None) -> Episode:
+        """Step until the duration or a stop condition; Ctrl-C stops early (``interrupted``).
+
+        A FinkenError in a step (e.g. non-finite commands) is kept in :attr:`error` and
+        raised again: what was simulated up to it is still in the log and the recording.
+        ``on_step`` is called after every step (between two steps: e.g. a checkpoint).
+        """
         if self.total_steps is None:
             raise FinkenError("an episode without a duration runs only in the live view; give a duration")
         from tqdm import tqdm
@@ -178,27 +185,70 @@ class Episode:
         start = time.perf_counter()
         try:
             while not self.finished:
+                if self._stop:
+                    self.interrupted = True
+                    break
                 row = self.step()
+                if on_step is not None:
+                    on_step(self)
                 bar.update()
                 if self.steps % 20 == 1:
                     shown = {name: f"{row[name]:.2f}" for name in series[:2] if name in row}
                     bar.set_postfix(t=f"{self.sim.time:.0f}s", finkens=self.sim.finken_count, **shown, refresh=False)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # possibly in the middle of a step
             self.interrupted = True
+            self._stop = False
+        except FinkenError as error:
+            self.error = error
+            raise
         finally:
             bar.close()
             self.wall_time += time.perf_counter() - start
         return self
 
+    @property
+    def status(self) -> str:
+        """``complete``, ``interrupted`` (Ctrl-C, SIGTERM) or ``failed`` (an error stopped it)."""
+        return "failed" if self.error is not None else "interrupted" if self.interrupted else "complete"
+
+    # ------------------------------------------------------------ checkpoints
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but the recorder (an open file): :mod:`finken.checkpoint` reopens it."""
+        state = dict(self.__dict__)
+        state["recorder"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A loaded episode goes on: not interrupted, no error, no stop asked for."""
+        self.__dict__.update(state)
+        self.interrupted, self.error, self._stop = False, None, False
+
+    def reopen_recording(self, path: str | PathLike[str]) -> None:
+        """Continue the recording at ``path`` (closed or cut short) from this episode's step."""
+        scenario = self.scenario
+        self.recorder = Recorder(
+            path, self.sim, to_dict(scenario.parameters), scenario.name, reference=scenario.reference, resume=True
+        )
+
+    @property
+    def stopped_between_steps(self) -> bool:
+        """:meth:`run` ended at a :meth:`stop`, after a whole step (a checkpoint of it resumes exactly)."""
+        return self.interrupted and self._stop
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to stop after the step under way, as interrupted (SIGTERM; any thread)."""
+        self._stop = True
+
     def close(self) -> None:
-        """End the episode: the scenario's :meth:`~finken.scenario.Scenario.finish` (once), then the recording."""
+        """End the episode: the scenario's :meth:`~finken.scenario.Scenario.finish` (once), then the recording,
+        with the run's :attr:`status`."""
         try:
             if not self._finished:
                 self._finished = True
                 self.scenario.finish(self)
         finally:
             if self.recorder is not None:
-                self.recorder.close(interrupted=self.interrupted)
+                self.recorder.close(status=self.status)
 
     def summary(self) -> dict[str, Any]:
         return self.scenario.summary(self)

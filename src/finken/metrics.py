@@ -305,6 +305,16 @@ class MetricLog:
         self._integers: set[str] = set()
         self._size = 0
 
+    # A checkpoint pickles the log; a dict's key view does not pickle, the names do.
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_keys"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._keys = dict.fromkeys(self._names).keys()
+
     def append(self, row: dict[str, float]) -> None:
         if not self._names:
             self._names, self._keys = tuple(row), row.keys()

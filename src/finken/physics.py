@@ -204,22 +204,48 @@ class PhysicsWorld:
             data.qvel[: 6 * n_old] = old.qvel
             data.qacc_warmstart[: 6 * n_old] = old.qacc_warmstart
         self.model, self.data = model, data
+        self._bind_views()
+        self.geom_of_slot = np.arange(capacity) + model.ngeom - capacity
+        self._saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+        self._bind_switches()
+        grow = capacity - n_old
+        self.active = np.concatenate([self.active, np.zeros(grow, dtype=bool)])
+        self._set_collisions(np.flatnonzero(self.active), True)
+        mujoco.mj_forward(model, data)
+
+    def _bind_views(self) -> None:
+        """One row per slot, as views of MuJoCo's own arrays (writes go straight into the physics)."""
+        data = self.data
+        capacity = data.qpos.size // 7
         self.qpos = data.qpos.reshape(capacity, 7)
         self.qvel = data.qvel.reshape(capacity, 6)
         self.qfrc = data.qfrc_applied.reshape(capacity, 6)
-        self.geom_of_slot = np.arange(capacity) + model.ngeom - capacity
-        self._saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+
+    def _bind_switches(self) -> None:
+        """The collision flags of the finken slots, as views of the model's own arrays."""
+        model = self.model
         self._switches = broadphase.CollisionSwitches(
             model.geom_contype,
             model.geom_conaffinity,
             model.body_contype,
             model.body_conaffinity,
-            model.ngeom - capacity,
+            model.ngeom - self.data.qpos.size // 7,
         )
-        grow = capacity - n_old
-        self.active = np.concatenate([self.active, np.zeros(grow, dtype=bool)])
-        self._set_collisions(np.flatnonzero(self.active), True)
-        mujoco.mj_forward(model, data)
+
+    # A pickled world (a checkpoint, :mod:`finken.checkpoint`) carries MjModel and MjData,
+    # which pickle exactly; the views are not pickled but bound again to the loaded model
+    # and data, and the pool writer (closures; rebuilt when needed) is left behind.
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        for name in ("qpos", "qvel", "qfrc", "_switches"):
+            state.pop(name, None)
+        state["_writer"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
+        self._bind_switches()
 
     def reserve(self, capacity: int) -> None:
         """Make room for at least ``capacity`` slots (rebuilding the model if needed)."""

@@ -119,6 +119,12 @@ def _flood(args) -> dict:
     return flood.run(args.finkens or (100,), quick=args.quick)
 
 
+def _recording(args) -> dict:
+    from ..bench import recording
+
+    return recording.run(args.finkens or (4, 100), quick=args.quick)
+
+
 BENCHMARKS = {
     "core": _core,
     "peers": _peers,
@@ -134,6 +140,7 @@ BENCHMARKS = {
     "floor": _floor,
     "heuristics": _heuristics,
     "sonar": _sonar,
+    "recording": _recording,
 }
 
 
