@@ -112,7 +112,7 @@ def _start(tmp_path, *args):
 
 
 def _wait_for_parts(record, count, process, limit=240.0):
-    """Until the recording has ``count`` flushed part files (each one simulated second)."""
+    """Until the recording has ``count`` flushed part files (each at least a simulated and a wall second)."""
     start = time.monotonic()
     while time.monotonic() - start < limit:
         parts = list(partial_path(record).glob("part-*.parquet")) if partial_path(record).exists() else []
@@ -126,7 +126,7 @@ def _wait_for_parts(record, count, process, limit=240.0):
 @pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT])
 def test_sigterm_is_handled_like_ctrl_c(tmp_path, number):
     record = tmp_path / "run.parquet"
-    process = _start(tmp_path, "--duration", "600", "--out", "out", "--record", str(record))
+    process = _start(tmp_path, "--duration", "100000", "--out", "out", "--record", str(record))
     _wait_for_parts(record, 3, process)
     process.send_signal(number)
     stdout, stderr = process.communicate(timeout=120)
@@ -140,7 +140,7 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path, number):
 
 def test_a_killed_recording_is_readable_up_to_its_last_flush(tmp_path):
     record = tmp_path / "run.parquet"
-    process = _start(tmp_path, "--duration", "600", "--out", "out", "--record", str(record))
+    process = _start(tmp_path, "--duration", "100000", "--out", "out", "--record", str(record))
     _wait_for_parts(record, 3, process)
     process.kill()
     process.communicate(timeout=60)
@@ -156,11 +156,32 @@ def test_a_killed_recording_is_readable_up_to_its_last_flush(tmp_path):
     assert code == 2 and "partial" in err and "--force" in err
 
 
-def test_bench_recording_compares_the_two_flush_rules():
+def test_bench_recording_compares_the_flush_rules():
     from finken.bench import recording
 
     result = recording.run((4,), quick=True)["finkens"]["4"]
-    parts, groups = result["parts"], result["groups"]
-    assert parts["rows"] == groups["rows"] == 4 * 201 and parts["bytes"] > 0
-    assert parts["parts"] == 10 and groups["parts"] == 1  # every simulated second, or at the end
-    assert parts["record_share"] > 0 and groups["record_share"] > 0
+    default, every, groups = result["default"], result["every_second"], result["groups"]
+    assert default["rows"] == every["rows"] == groups["rows"] == 4 * 201 and default["bytes"] > 0
+    assert every["parts"] == 10 and groups["parts"] == 1  # every simulated second, or at the end
+    assert 1 <= default["parts"] <= 10  # 10 s simulated in well under 10 s: at most once a wall second
+    assert all(one["record_share"] > 0 for one in result.values())
+
+
+def test_parts_are_written_at_most_once_a_wall_clock_second(tmp_path):
+    from finken.recording import Recorder
+    from finken.scene import Scene
+    from finken.simulation import Simulation
+
+    sim = Simulation(Scene(), seed=0)
+    sim.add_finken((0.0, 0.0, 1.0))
+    recorder = Recorder(tmp_path / "r.parquet", sim, flush_every=1.0, flush_wall=3600.0)
+    for _ in range(100):  # 5 simulated seconds, in much less than an hour
+        sim.step()
+        recorder.record(sim)
+    assert recorder.parts == 0
+    recorder.flush_wall = 0.0
+    sim.step()
+    recorder.record(sim)  # due for 4 simulated seconds: written at once
+    assert recorder.parts == 1
+    recorder.close()
+    assert len(load_recording(tmp_path / "r.parquet")) == 102

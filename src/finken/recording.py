@@ -51,8 +51,9 @@ File metadata (key/value pairs of the Arrow schema, all strings)
 Files are never half-written under their real name, and a run killed outright
 keeps what was flushed: rows go, in whole steps, to complete small Parquet files
 ``<path>.partial/part-NNNNNN.parquet`` (each written to a hidden temporary name and
-renamed), at least every simulated second (``flush_every``) and every
-16 384 rows (about 6 MB, ``flush_rows``); :meth:`Recorder.close` merges them into ``path`` (row
+renamed), every simulated second (``flush_every``) but at most once a
+second of wall-clock time (``flush_wall``), and every 16 384 rows (about 6 MB,
+``flush_rows``); :meth:`Recorder.close` merges them into ``path`` (row
 groups of up to ``rows_per_group`` rows, the footer with ``finken.status``) and
 removes the directory. After SIGKILL, ``<path>.partial`` is a Parquet dataset that
 ``pandas.read_parquet`` reads as it is, and :func:`load_recording` (so ``finken
@@ -71,6 +72,7 @@ import dataclasses
 import json
 import os
 import shutil
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
@@ -143,6 +145,9 @@ DEFAULT_ROWS_PER_GROUP = 65536
 DEFAULT_FLUSH_ROWS = 16384
 #: Simulated seconds between flushes of the buffered steps to a part file.
 DEFAULT_FLUSH_EVERY = 1.0
+#: Wall-clock seconds at least between two flushes: a part costs milliseconds to write, so a
+#: fast small swarm (1000 times real time) would otherwise spend most of its time writing parts.
+DEFAULT_FLUSH_WALL = 1.0
 #: Status of a recording read from its part files (the run never closed it).
 PARTIAL = "partial"
 
@@ -189,6 +194,7 @@ class Recorder:
         reference: str | None = None,
         rows_per_group: int = DEFAULT_ROWS_PER_GROUP,
         flush_every: float = DEFAULT_FLUSH_EVERY,
+        flush_wall: float = DEFAULT_FLUSH_WALL,
         resume: bool = False,
     ) -> None:
         self.path = Path(path)
@@ -196,6 +202,8 @@ class Recorder:
         self.rows_per_group = max(1, int(rows_per_group))
         self.flush_rows = min(self.rows_per_group, DEFAULT_FLUSH_ROWS)
         self.flush_every = float(flush_every)
+        self.flush_wall = float(flush_wall)
+        self._flushed_wall = time.monotonic()
         self.rows = 0
         self.steps = 0
         self.parts = 0
@@ -282,8 +290,10 @@ class Recorder:
         self.rows += n
         self.steps += 1
         self._last_step = step
-        if self._buffered >= self.flush_rows or sim.time - self._flushed_time >= self.flush_every - 1e-9:
+        due = sim.time - self._flushed_time >= self.flush_every - 1e-9
+        if self._buffered >= self.flush_rows or (due and time.monotonic() - self._flushed_wall >= self.flush_wall):
             self._flushed_time = sim.time
+            self._flushed_wall = time.monotonic()
             self.flush()
 
     def _part_metadata(self) -> dict[str, str]:

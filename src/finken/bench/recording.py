@@ -3,12 +3,13 @@
 The swarm behaviour flies N finkens (on a grid, as in ``finken bench core``) for a
 number of control steps; after each step the recorder takes its rows, as
 ``finken run --record`` does. The step and the recording are timed in the same loop,
-so a busy machine slows both alike. Two recorders take turns on identical runs:
+so a busy machine slows both alike. Three recorders take turns on identical runs:
 
-* ``parts``: the recorder as it is — complete part files every simulated second
-  (readable after SIGKILL), merged into one file on close;
-* ``groups``: the same recorder flushing only every 16 384 rows (no parts every
-  second, close merges a few big parts): what flushing every second adds.
+* ``default``: the recorder as it is — complete part files (readable after SIGKILL)
+  every simulated second but at most once a wall-clock second, merged on close;
+* ``every_second``: a part every simulated second whatever the wall clock says;
+* ``groups``: flushing only every 16 384 rows (close merges a few big parts): what
+  the parts add.
 
 ``record_share`` is (record + close) / step: the recording's cost relative to the
 simulation it records.
@@ -28,16 +29,17 @@ from ..swarm.behaviour import SwarmBehaviour
 from ..swarm.config import SwarmConfig
 from .core import grid_positions
 
-MODES = {"parts": 1.0, "groups": math.inf}  # seconds between flushes
+#: (simulated, wall-clock) seconds at least between flushes
+MODES = {"default": (1.0, 1.0), "every_second": (1.0, 0.0), "groups": (math.inf, 0.0)}
 
 
-def _one(count: int, steps: int, flush_every: float, directory: Path) -> dict:
+def _one(count: int, steps: int, every: tuple[float, float], directory: Path) -> dict:
     scene = Scene.for_finkens(count)
     sim = Simulation(scene, seed=0, controller=SwarmBehaviour(SwarmConfig()))
     sim.add_finkens(grid_positions(scene, count))
-    path = directory / f"run-{count}-{flush_every}.parquet"
+    path = directory / f"run-{count}-{every[0]}-{every[1]}.parquet"
     sim.sense()
-    recorder = Recorder(path, sim, flush_every=flush_every, force=True)
+    recorder = Recorder(path, sim, flush_every=every[0], flush_wall=every[1], force=True)
     step_s = record_s = 0.0
     for _ in range(steps):
         start = time.perf_counter()
