@@ -40,6 +40,7 @@ __all__ = [
     "Slider",
     "all_keys",
     "build",
+    "check_leaf",
     "format_value",
     "leaf",
     "leaf_keys",
@@ -157,6 +158,15 @@ def value_of(parameters: Any, key: str) -> Any:
             raise FinkenError(f"unknown configuration key {key} (did you mean {_nearest(type(parameters), key)}?)")
         node = getattr(node, part)
     return node
+
+
+def check_leaf(cls: type[Parameters], key: str, value: Any) -> Any:
+    """``value`` checked and coerced by the rules of the leaf at ``key`` alone (no cross-leaf rules)."""
+    found = dict(_leaves(cls)).get(key)
+    if found is None:
+        raise FinkenError(f"unknown configuration key {key} (did you mean {_nearest(cls, key)}?)")
+    kind, rules = found
+    return _checked(value, kind, key, rules)
 
 
 def leaf_keys(cls: type) -> tuple[str, ...]:

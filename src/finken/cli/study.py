@@ -1,0 +1,104 @@
+"""``finken study STUDY.toml``: a parameter study of any scenario on Ray; ``finken study show DIR``.
+
+The study file (:mod:`finken.study.spec`) is checked whole before anything starts.
+The study runs on a local Ray (``--cpus N`` of this machine's cores) or on a cluster
+(``--address HOST:PORT`` or ``RAY_ADDRESS``), into a new directory (default
+``out/study-<name>``, the first free one; never an existing study). ``--resume DIR``
+continues an interrupted study with its stored search state.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+from ..errors import FinkenError
+from ..outputs import fresh_default_directory
+from .types import number, whole_number
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "study",
+        usage="finken study STUDY.toml [options] | finken study --resume DIR | finken study show DIR",
+        help="a parameter study of a scenario on Ray (local or a cluster); 'show DIR' summarises one",
+        description=__doc__.splitlines()[0],
+    )
+    parser.add_argument("study", nargs="?", metavar="STUDY.toml", help="the study file (or 'show')")
+    parser.add_argument("directory", nargs="?", metavar="DIR", help=argparse.SUPPRESS)
+    parser.add_argument("--trials", type=whole_number(1), help="the trial budget (overrides [budget] trials)")
+    parser.add_argument("--seeds", type=whole_number(1), help="seeds per trial (overrides [seeds] per_trial)")
+    parser.add_argument("--duration", type=number(0, above=True), metavar="SECONDS", help="simulated s per episode")
+    parser.add_argument("--cpus", type=whole_number(1), help="trials at once on a local Ray (default: all cores)")
+    parser.add_argument(
+        "--address", metavar="HOST:PORT", help="run on this Ray cluster (default: RAY_ADDRESS, else local)"
+    )
+    parser.add_argument(
+        "--out", metavar="DIR", help="the study directory (default out/study-<name>, the first free one)"
+    )
+    parser.add_argument("--resume", metavar="DIR", help="continue the study in DIR where it stopped")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..study import results
+    from ..study.spec import load_spec, spec_from_dict
+
+    if args.study == "show":
+        if not args.directory:
+            raise FinkenError("finken study show DIR: give the study directory")
+        for line in results.show(Path(args.directory)):
+            print(line)
+        return 0
+    if args.directory:
+        raise FinkenError(f"unexpected argument {args.directory!r}")
+    if args.resume:
+        if args.study:
+            raise FinkenError("give a study file or --resume DIR, not both (the directory keeps its study)")
+        if args.seeds or args.duration or args.out:
+            raise FinkenError("--seeds, --duration and --out cannot change a study being resumed")
+        directory = Path(args.resume)
+        raw = _stored(directory)
+        spec = spec_from_dict(raw, trials=args.trials)
+    else:
+        if not args.study:
+            raise FinkenError("give a study file (finken study STUDY.toml), --resume DIR or show DIR")
+        spec = load_spec(args.study, trials=args.trials, seeds=args.seeds, duration=args.duration)
+        directory = _new_directory(Path(args.out) if args.out else None, spec.name)
+        directory.mkdir(parents=True, exist_ok=True)
+        results.write_json(directory / results.SPEC, spec.raw)
+        shutil.copyfile(args.study, directory / "study.toml")
+    from ..study.engine import run_study
+
+    code = run_study(spec, directory, address=args.address, cpus=args.cpus, progress=not args.quiet)
+    for line in results.show(directory):
+        print(line)
+    return code
+
+
+def _stored(directory: Path) -> dict:
+    path = directory / "spec.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FinkenError(f"--resume {directory}: not a study directory (no spec.json)") from None
+    except (OSError, json.JSONDecodeError) as error:
+        raise FinkenError(f"--resume {directory}: cannot read {path}: {error}") from None
+
+
+def _new_directory(out: Path | None, name: str) -> Path:
+    if out is None:
+        return fresh_default_directory(Path("out") / f"study-{name}", ("spec.json",))
+    if out.exists() and not out.is_dir():
+        raise FinkenError(f"--out {out} exists and is not a directory")
+    if (out / "spec.json").exists():
+        raise FinkenError(f"--out {out} already holds a study; continue it with --resume {out} or choose another --out")
+    if out.exists() and any(out.iterdir()):
+        raise FinkenError(f"--out {out} is not empty; choose a new or empty directory")
+    return out
+
+
+__all__ = ["register", "run"]

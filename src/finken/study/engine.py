@@ -1,0 +1,446 @@
+"""The study engine: Optuna's ask-and-tell in this process, Ray tasks running the trials.
+
+Why this design (measured, README "Parameter studies"): a Ray task per trial with the
+trial's seeds batched into it costs about 10 ms between trials on a worker, and Ray
+reuses the worker processes, so each imports finken once; Ray Tune's trial actors cost
+2–3× that per trial and 2–3 s before the first. Optuna keeps the search state in a
+journal file in the study directory, so a study resumes where it stopped with the
+same search state.
+
+What happens to a trial:
+
+* its parameters are checked here first (a cross-leaf rule such as b > a fails the
+  trial at once, with its message, without running anything);
+* it runs as one Ray task (:func:`finken.study.trial.run_seeds`) on any node;
+  ``max_retries=3`` re-runs it elsewhere when its worker process dies (SIGKILL, a
+  lost node), ``retry_exceptions=False`` records a trial that raises as failed with
+  its error, once;
+* when it finishes it is appended to ``trials.jsonl`` and the tables are rewritten,
+  then it is told to Optuna;
+* trials that were running when a driver died are failed and enqueued again (with
+  the same parameters) when the study resumes; Ctrl-C does the same at once.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sys
+import time
+import traceback
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import optuna
+import ray
+from optuna.trial import TrialState
+
+from .. import parameters as params
+from ..errors import FinkenError
+from . import results
+from .spec import StudySpec
+from .trial import mean_ci, run_seeds
+
+__all__ = ["Cluster", "StudyRunner", "connect", "run_study"]
+
+JOURNAL = "study.journal"
+STUDY_NAME = "finken-study"
+
+
+@ray.remote(num_cpus=1, max_retries=3, retry_exceptions=False)
+def _trial_task(reference: str, tree: dict, seeds: list[int], duration: float, marker: str | None) -> dict:
+    """One trial (or one chunk of held-out seeds) in a Ray worker; records where it ran."""
+    context = ray.get_runtime_context()
+    where = {"node_id": context.get_node_id(), "node_ip": ray.util.get_node_ip_address(), "pid": os.getpid()}
+    path = None
+    if marker is not None and os.path.isdir(os.path.dirname(marker)):  # the study directory is reachable here
+        path = f"{marker}-{os.getpid()}.json"
+        with open(path, "w") as file:
+            json.dump({**where, "started": time.time()}, file)
+    try:
+        return {**run_seeds(reference, tree, seeds, duration), **where}
+    finally:
+        if path is not None:
+            Path(path).unlink(missing_ok=True)
+
+
+@dataclass
+class Cluster:
+    """The Ray this study runs on: how many trials at once, and where."""
+
+    slots: int
+    address: str | None
+    nodes: int
+
+    def describe(self) -> str:
+        where = f"the Ray cluster at {self.address}" if self.address else "a local Ray"
+        nodes = f"{self.nodes} node{'s' if self.nodes != 1 else ''}"
+        return f"{where}: {nodes}, {self.slots} CPU{'s' if self.slots != 1 else ''}"
+
+
+def connect(address: str | None, cpus: int | None) -> Cluster:
+    """Ray on this machine (``cpus`` of its cores) unless an address (or ``RAY_ADDRESS``) names a cluster."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    options: dict[str, Any] = {"log_to_driver": False, "logging_level": "ERROR"}
+    try:
+        if address:
+            ray.init(address=address, **options)
+        else:  # "local": a new Ray of our own, never someone else's `ray start` on this machine
+            ray.init(address="local", num_cpus=cpus or os.cpu_count() or 1, include_dashboard=False, **options)
+    except (ConnectionError, RuntimeError, ValueError) as error:
+        raise FinkenError(f"cannot start or reach Ray{f' at {address}' if address else ''}: {error}") from None
+    resources = ray.cluster_resources()
+    nodes = sum(1 for n in ray.nodes() if n.get("Alive"))
+    slots = int(resources.get("CPU", 1))
+    if address and cpus:
+        slots = min(slots, cpus)
+    return Cluster(slots=max(slots, 1), address=address, nodes=nodes)
+
+
+@dataclass
+class StudyRunner:
+    """Runs one study in one directory (see the module docs); :meth:`run` returns the exit code."""
+
+    spec: StudySpec
+    directory: Path
+    cluster: Cluster
+    progress: bool = True
+    say: Callable[[str], None] = field(default=lambda line: print(line, file=sys.stderr))
+
+    def __post_init__(self) -> None:
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        from optuna.storages import JournalStorage
+        from optuna.storages.journal import JournalFileBackend
+
+        self.storage = JournalStorage(JournalFileBackend(str(self.directory / JOURNAL)))
+        self.records: list[dict[str, Any]] = results.read_records(self.directory)
+        self.distributions = _distributions(self.spec)
+        (self.directory / "running").mkdir(exist_ok=True)
+
+    # ------------------------------------------------------------- the study
+    def _study(self) -> optuna.Study:
+        spec = self.spec
+        direction = "maximize" if spec.objective.maximize else "minimize"
+        probe = optuna.create_study(
+            study_name=STUDY_NAME, storage=self.storage, load_if_exists=True, direction=direction
+        )
+        # A resumed study must not replay its random stream: the seed moves on with the trials stored.
+        seed = spec.sampler_seed + len(probe.trials)
+        if spec.sampler == "random":
+            sampler = optuna.samplers.RandomSampler(seed=seed)
+        elif spec.sampler == "grid":
+            space = {d.key: list(d.values) for d in spec.dimensions}
+            sampler = optuna.samplers.GridSampler(space, seed=seed)
+        else:
+            # Constraints reach TPE through each trial's set_constraint (feasible: every value ≤ 0).
+            sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=spec.startup_trials)
+        return optuna.load_study(study_name=STUDY_NAME, storage=self.storage, sampler=sampler)
+
+    def _recover(self, study: optuna.Study) -> int:
+        """Trials RUNNING in the journal belong to a driver that died: finish or re-enqueue them."""
+        by_number = {r["number"]: r for r in self.records}
+        count = 0
+        for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            done = by_number.get(trial.number)
+            if done is not None and done["state"] == "COMPLETE":  # written, but not told before the driver died
+                study.tell(trial.number, done["objective"])
+                continue
+            if done is None:
+                record = self._failure(trial.number, trial.params, "interrupted: its driver stopped", interrupted=True)
+                self._write(record)
+            study.tell(trial.number, state=TrialState.FAIL)
+            study.enqueue_trial(trial.params, user_attrs={"retry_of": trial.number})
+            count += 1
+        return count
+
+    def _done(self) -> int:
+        """Trials that count against the budget: complete, or failed by their own error."""
+        return sum(1 for r in self.records if r["state"] == "COMPLETE" or not r.get("interrupted"))
+
+    def run(self) -> int:
+        spec = self.spec
+        study = self._study()
+        recovered = self._recover(study)
+        if recovered:
+            self.say(f"finken: {recovered} trial(s) the last run left unfinished will run again")
+        interrupted = False
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        try:
+            self._trials(study)
+            if self.spec.held_out and not (self.directory / results.HELD_OUT).exists():
+                self._held_out()
+            if self.spec.validations and not (self.directory / results.VALIDATION).exists():
+                self._validate()
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        results.write_all(self.directory, spec, self.records, study=study, interrupted=interrupted)
+        if interrupted:
+            self.say(f"finken: interrupted; continue with: finken study --resume {self.directory}")
+            return 130
+        return 0
+
+    def _trials(self, study: optuna.Study) -> None:
+        from tqdm import tqdm
+
+        spec, started = self.spec, time.monotonic()
+        inflight: dict[Any, tuple[optuna.Trial, float]] = {}
+        bar = tqdm(
+            total=spec.trials,
+            initial=min(self._done(), spec.trials),
+            desc=f"study {spec.name}",
+            unit="trial",
+            file=sys.stderr,
+            disable=None if self.progress else True,
+            dynamic_ncols=True,
+        )
+        self._show_best(bar)
+
+        def out_of_time() -> bool:
+            return spec.time_budget is not None and time.monotonic() - started >= spec.time_budget
+
+        try:
+            while True:
+                while len(inflight) < self.cluster.slots and self._done() + len(inflight) < spec.trials:
+                    if out_of_time():
+                        break
+                    trial = study.ask(self.distributions)
+                    tree = spec.parameters_for(trial.params)
+                    try:
+                        with warnings.catch_warnings():
+                            warnings.simplefilter("ignore")
+                            params.build(spec.scenario_class.Parameters, tree)
+                    except FinkenError as error:
+                        self._finish_failed(study, trial, str(error))
+                        bar.update()
+                        continue
+                    marker = str(self.directory / "running" / f"trial-{trial.number}")
+                    ref = _trial_task.remote(spec.scenario, tree, list(spec.seeds), spec.duration, marker)
+                    inflight[ref] = (trial, time.time())
+                if not inflight:
+                    break
+                ready, _ = ray.wait(list(inflight), num_returns=1)
+                for ref in ready:
+                    trial, dispatched = inflight.pop(ref)
+                    try:
+                        out = ray.get(ref)
+                    except ray.exceptions.RayTaskError as error:  # the trial raised
+                        cause = getattr(error, "cause", None) or error
+                        self._finish_failed(study, trial, _error_text(cause), dispatched=dispatched)
+                    except ray.exceptions.RayError as error:  # its worker died more often than the retries
+                        self._finish_failed(study, trial, f"{type(error).__name__}: {error}", dispatched=dispatched)
+                    else:
+                        self._finish(study, trial, out, dispatched)
+                    bar.update()
+                    self._show_best(bar)
+        except KeyboardInterrupt:
+            for ref, (trial, _dispatched) in inflight.items():
+                ray.cancel(ref, force=True)
+                self._write(self._failure(trial.number, trial.params, "interrupted (Ctrl-C)", interrupted=True))
+                study.tell(trial, state=TrialState.FAIL)
+                study.enqueue_trial(trial.params, user_attrs={"retry_of": trial.number})
+            raise
+        finally:
+            bar.close()
+
+    def _show_best(self, bar) -> None:
+        best = results.best_record(self.records, self.spec)
+        if best is not None:
+            bar.set_postfix(best=f"{best['objective']:.4g}", trial=best["number"], refresh=True)
+
+    # ------------------------------------------------------------ recording
+    def _finish(self, study: optuna.Study, trial: optuna.Trial, out: dict[str, Any], dispatched: float) -> None:
+        record = evaluate(self.spec, out)
+        record.update(
+            number=trial.number,
+            params=dict(trial.params),
+            retry_of=trial.user_attrs.get("retry_of"),
+            wall_s=time.time() - dispatched,
+            finished=time.time(),
+        )
+        if not math.isfinite(record["objective"]):
+            record.update(state="FAIL", error="the objective is not a finite number")
+        self._write(record)
+        if record["state"] == "FAIL":
+            study.tell(trial, state=TrialState.FAIL)
+            return
+        for key in ("node_id", "node_ip", "pid", "sim_wall_s", "feasible"):
+            trial.set_user_attr(key, record[key])
+        for k, violation in enumerate(record["constraint_violations"]):
+            trial.set_constraint(f"constraint{k}", violation)
+        study.tell(trial, record["objective"])
+
+    def _finish_failed(self, study, trial, error: str, dispatched: float | None = None) -> None:
+        record = self._failure(trial.number, trial.params, error, retry_of=trial.user_attrs.get("retry_of"))
+        if dispatched is not None:
+            record["wall_s"] = time.time() - dispatched
+        self._write(record)
+        trial.set_user_attr("error", error[:2000])
+        study.tell(trial, state=TrialState.FAIL)
+
+    @staticmethod
+    def _failure(number: int, values: dict, error: str, interrupted: bool = False, retry_of=None) -> dict[str, Any]:
+        return {
+            "number": number,
+            "state": "FAIL",
+            "params": dict(values),
+            "error": error,
+            "interrupted": interrupted,
+            "retry_of": retry_of,
+            "finished": time.time(),
+        }
+
+    def _write(self, record: dict[str, Any]) -> None:
+        """Append the finished trial to the journal of records and rewrite the tables (nothing lost)."""
+        self.records.append(record)
+        results.append_record(self.directory, record)
+        results.write_tables(self.directory, self.spec, self.records)
+        for stale in (self.directory / "running").glob(f"trial-{record['number']}-*.json"):
+            stale.unlink(missing_ok=True)
+
+    # ------------------------------------------------------- held-out checks
+    def _chunks(self, seeds: tuple[int, ...]) -> list[list[int]]:
+        count = max(1, min(len(seeds), self.cluster.slots * 2))
+        return [list(seeds[k::count]) for k in range(count) if seeds[k::count]]
+
+    def _run_many(self, reference: str, tree: dict, seeds: tuple[int, ...], duration: float) -> list[dict[str, Any]]:
+        """``seeds`` in chunks over the cluster; the per-seed outputs in seed order."""
+        refs = [_trial_task.remote(reference, tree, chunk, duration, None) for chunk in self._chunks(seeds)]
+        outputs = ray.get(refs)
+        rows = []
+        for out in outputs:
+            for seed, metrics, wall in zip(out["seeds"], out["metrics"], out["episode_wall_s"], strict=True):
+                rows.append({"seed": seed, "metrics": metrics, "wall_s": wall, "node_id": out["node_id"]})
+        return sorted(rows, key=lambda r: r["seed"])
+
+    def _held_out(self) -> None:
+        spec = self.spec
+        best = results.best_record(self.records, spec)
+        if best is None:
+            self.say("finken: no feasible trial; no held-out check")
+            return
+        self.say(f"finken: checking trial {best['number']} and the baseline on {len(spec.held_out)} held-out seeds")
+        checks = {}
+        for label, tree in (("best", spec.parameters_for(best["params"])), ("baseline", dict(spec.fixed))):
+            rows = self._run_many(spec.scenario, tree, spec.held_out, spec.duration)
+            checks[label] = summarize_rows(spec, rows, spec.objective.constraints)
+        results.write_json(
+            self.directory / results.HELD_OUT,
+            {"trial": best["number"], "params": best["params"], "seeds": list(spec.held_out), **checks},
+        )
+
+    def _validate(self) -> None:
+        spec = self.spec
+        best = results.best_record(self.records, spec)
+        if best is None:
+            return
+        entries = []
+        for validation in spec.validations:
+            from .. import scenarios
+
+            cls = scenarios.load(validation.scenario)
+            duration = validation.duration or cls.duration
+            best_tree = dict(validation.parameters)
+            for dim in spec.dimensions:
+                for key in dim.keys:
+                    best_tree[key] = best["params"][dim.key]
+            self.say(f"finken: validating the best values in {cls.name} on {len(validation.seeds)} seeds")
+            entry = {"scenario": validation.scenario, "seeds": list(validation.seeds), "duration": duration}
+            for label, tree in (("best", best_tree), ("baseline", dict(validation.parameters))):
+                rows = self._run_many(validation.scenario, tree, validation.seeds, duration)
+                entry[label] = summarize_rows(spec, rows, validation.constraints, objective=False)
+            entries.append(entry)
+        results.write_json(self.directory / results.VALIDATION, {"trial": best["number"], "checks": entries})
+
+
+# --------------------------------------------------------------------------- numbers
+
+
+def evaluate(spec: StudySpec, out: dict[str, Any]) -> dict[str, Any]:
+    """A finished trial's record: per-seed metrics, their means and 95 % intervals, objective, constraints."""
+    per_seed = out["metrics"]
+    objective = spec.objective
+    names = spec.metrics
+    stats = {name: mean_ci([m.get(name, math.nan) for m in per_seed]) for name in names}
+    means = {name: stats[name][0] for name in names}
+    per_seed_objective = [objective.formula(m) for m in per_seed]
+    value, low, high, _n = mean_ci(per_seed_objective)
+    violations = [c.violation(means) for c in objective.constraints]
+    return {
+        "state": "COMPLETE",
+        "objective": value,
+        "objective_low": low,
+        "objective_high": high,
+        "feasible": all(v <= 0 for v in violations),
+        "constraint_violations": violations,
+        "mean": means,
+        "low": {name: stats[name][1] for name in names},
+        "high": {name: stats[name][2] for name in names},
+        "seeds": out["seeds"],
+        "per_seed": [{name: m.get(name, math.nan) for name in names} for m in per_seed],
+        "per_seed_objective": per_seed_objective,
+        "sim_wall_s": float(sum(out["episode_wall_s"])),
+        "node_id": out["node_id"],
+        "node_ip": out["node_ip"],
+        "pid": out["pid"],
+        "warnings": out.get("warnings", []),
+        "error": None,
+        "interrupted": False,
+    }
+
+
+def summarize_rows(spec: StudySpec, rows: list[dict], constraints, objective: bool = True) -> dict[str, Any]:
+    """Means and intervals of every metric over ``rows`` (one per seed), and whether the constraints hold."""
+    names = sorted({k for r in rows for k in r["metrics"]})
+    stats = {name: mean_ci([r["metrics"].get(name, math.nan) for r in rows]) for name in names}
+    means = {name: s[0] for name, s in stats.items()}
+    out: dict[str, Any] = {
+        "metrics": {name: {"mean": s[0], "low": s[1], "high": s[2], "n": s[3]} for name, s in stats.items()},
+        "constraints": {c.source: c.holds(means) for c in constraints},
+        "per_seed": [{"seed": r["seed"], **r["metrics"]} for r in rows],
+        "nodes": sorted({r["node_id"] for r in rows}),
+    }
+    if objective:
+        value, low, high, n = mean_ci([spec.objective.formula(r["metrics"]) for r in rows])
+        out["objective"] = {"mean": value, "low": low, "high": high, "n": n}
+    return out
+
+
+def _distributions(spec: StudySpec) -> dict[str, optuna.distributions.BaseDistribution]:
+    out = {}
+    for dim in spec.dimensions:
+        if dim.kind == "uniform":
+            out[dim.key] = optuna.distributions.FloatDistribution(*dim.values)
+        elif dim.kind == "log_uniform":
+            out[dim.key] = optuna.distributions.FloatDistribution(*dim.values, log=True)
+        elif dim.kind == "int":
+            out[dim.key] = optuna.distributions.IntDistribution(*dim.values)
+        else:
+            out[dim.key] = optuna.distributions.CategoricalDistribution(list(dim.values))
+    return out
+
+
+def _error_text(error: BaseException) -> str:
+    lines = traceback.format_exception_only(type(error), error)
+    return "".join(lines).strip()
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def run_study(spec: StudySpec, directory: Path, *, address: str | None, cpus: int | None, progress: bool) -> int:
+    """Connect to Ray, run the study in ``directory``, write its results; the exit code."""
+    cluster = connect(address, cpus)
+    try:
+        print(f"finken: study {spec.name} on {cluster.describe()} → {directory}", file=sys.stderr)
+        return StudyRunner(spec, directory, cluster, progress=progress).run()
+    finally:
+        ray.shutdown()
