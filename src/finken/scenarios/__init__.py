@@ -24,6 +24,7 @@ __all__ = ["REGISTRY", "load", "names"]
 REGISTRY: dict[str, str] = {
     "swarm": "finken.scenarios.swarm:SwarmScenario",
     "landscape": "finken.scenarios.landscape:LandscapeScenario",
+    "step-response": "finken.scenarios.step:StepResponseScenario",
 }
 
 

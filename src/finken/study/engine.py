@@ -23,6 +23,7 @@ What happens to a trial:
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -53,8 +54,13 @@ STUDY_NAME = "finken-study"
 
 
 @ray.remote(num_cpus=1, max_retries=3, retry_exceptions=False)
-def _trial_task(reference: str, tree: dict, seeds: list[int], duration: float, marker: str | None) -> dict:
-    """One trial (or one chunk of held-out seeds) in a Ray worker; records where it ran."""
+def _trial_task(
+    reference: str, tree: dict, seeds: list[int], duration: float, marker: str | None, companions: tuple = ()
+) -> dict:
+    """One trial (or one chunk of held-out seeds) in a Ray worker; records where it ran.
+
+    ``companions`` are (name, reference, tree, seeds, duration) of the study's also-runs.
+    """
     context = ray.get_runtime_context()
     where = {"node_id": context.get_node_id(), "node_ip": ray.util.get_node_ip_address(), "pid": os.getpid()}
     path = None
@@ -63,7 +69,9 @@ def _trial_task(reference: str, tree: dict, seeds: list[int], duration: float, m
         with open(path, "w") as file:
             json.dump({**where, "started": time.time()}, file)
     try:
-        return {**run_seeds(reference, tree, seeds, duration), **where}
+        out = {**run_seeds(reference, tree, seeds, duration), **where}
+        out["also"] = {name: run_seeds(*rest) for name, *rest in companions}
+        return out
     finally:
         if path is not None:
             Path(path).unlink(missing_ok=True)
@@ -134,9 +142,12 @@ class StudyRunner:
         seed = spec.sampler_seed + len(probe.trials)
         if spec.sampler == "random":
             sampler = optuna.samplers.RandomSampler(seed=seed)
-        elif spec.sampler == "grid":
-            space = {d.key: list(d.values) for d in spec.dimensions}
-            sampler = optuna.samplers.GridSampler(space, seed=seed)
+        elif spec.sampler == "grid":  # every point enqueued once (Optuna's GridSampler wants study.optimize)
+            sampler = optuna.samplers.RandomSampler(seed=seed)
+            if not probe.trials:
+                keys = [d.key for d in spec.dimensions]
+                for values in itertools.product(*(d.values for d in spec.dimensions)):
+                    probe.enqueue_trial(dict(zip(keys, values, strict=True)))
         else:
             # Constraints reach TPE through each trial's set_constraint (feasible: every value ≤ 0).
             sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=spec.startup_trials)
@@ -222,7 +233,11 @@ class StudyRunner:
                         bar.update()
                         continue
                     marker = str(self.directory / "running" / f"trial-{trial.number}")
-                    ref = _trial_task.remote(spec.scenario, tree, list(spec.seeds), spec.duration, marker)
+                    companions = tuple(
+                        (a.name, a.scenario, spec.parameters_for(trial.params, a.parameters), list(a.seeds), a.duration)
+                        for a in spec.also_runs
+                    )
+                    ref = _trial_task.remote(spec.scenario, tree, list(spec.seeds), spec.duration, marker, companions)
                     inflight[ref] = (trial, time.time())
                 if not inflight:
                     break
@@ -347,15 +362,12 @@ class StudyRunner:
 
             cls = scenarios.load(validation.scenario)
             duration = validation.duration or cls.duration
-            best_tree = dict(validation.parameters)
-            for dim in spec.dimensions:
-                for key in dim.keys:
-                    best_tree[key] = best["params"][dim.key]
+            best_tree = spec.parameters_for(best["params"], validation.parameters)
             self.say(f"finken: validating the best values in {cls.name} on {len(validation.seeds)} seeds")
             entry = {"scenario": validation.scenario, "seeds": list(validation.seeds), "duration": duration}
             for label, tree in (("best", best_tree), ("baseline", dict(validation.parameters))):
                 rows = self._run_many(validation.scenario, tree, validation.seeds, duration)
-                entry[label] = summarize_rows(spec, rows, validation.constraints, objective=False)
+                entry[label] = summarize_rows(spec, rows, validation.constraints)
             entries.append(entry)
         results.write_json(self.directory / results.VALIDATION, {"trial": best["number"], "checks": entries})
 
@@ -370,23 +382,34 @@ def evaluate(spec: StudySpec, out: dict[str, Any]) -> dict[str, Any]:
     names = spec.metrics
     stats = {name: mean_ci([m.get(name, math.nan) for m in per_seed]) for name in names}
     means = {name: stats[name][0] for name in names}
+    low = {name: stats[name][1] for name in names}
+    high = {name: stats[name][2] for name in names}
+    for also in spec.also_runs:  # the companion runs' means count in the constraints
+        runs = out.get("also", {}).get(also.name, {"metrics": [], "episode_wall_s": []})
+        for metric in also.metrics:
+            mean, lo, hi, _n = mean_ci([m.get(metric, math.nan) for m in runs["metrics"]])
+            key = f"{also.name}.{metric}"
+            means[key], low[key], high[key] = mean, lo, hi
+    sim_wall = float(sum(out["episode_wall_s"])) + sum(
+        float(sum(run["episode_wall_s"])) for run in out.get("also", {}).values()
+    )
     per_seed_objective = [objective.formula(m) for m in per_seed]
-    value, low, high, _n = mean_ci(per_seed_objective)
+    value, value_low, value_high, _n = mean_ci(per_seed_objective)
     violations = [c.violation(means) for c in objective.constraints]
     return {
         "state": "COMPLETE",
         "objective": value,
-        "objective_low": low,
-        "objective_high": high,
+        "objective_low": value_low,
+        "objective_high": value_high,
         "feasible": all(v <= 0 for v in violations),
         "constraint_violations": violations,
         "mean": means,
-        "low": {name: stats[name][1] for name in names},
-        "high": {name: stats[name][2] for name in names},
+        "low": low,
+        "high": high,
         "seeds": out["seeds"],
         "per_seed": [{name: m.get(name, math.nan) for name in names} for m in per_seed],
         "per_seed_objective": per_seed_objective,
-        "sim_wall_s": float(sum(out["episode_wall_s"])),
+        "sim_wall_s": sim_wall,
         "node_id": out["node_id"],
         "node_ip": out["node_ip"],
         "pid": out["pid"],
@@ -396,8 +419,9 @@ def evaluate(spec: StudySpec, out: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def summarize_rows(spec: StudySpec, rows: list[dict], constraints, objective: bool = True) -> dict[str, Any]:
-    """Means and intervals of every metric over ``rows`` (one per seed), and whether the constraints hold."""
+def summarize_rows(spec: StudySpec, rows: list[dict], constraints) -> dict[str, Any]:
+    """Means and intervals of every metric over ``rows`` (one per seed), whether the constraints hold,
+    and the objective where the rows have its metrics (another scenario may not)."""
     names = sorted({k for r in rows for k in r["metrics"]})
     stats = {name: mean_ci([r["metrics"].get(name, math.nan) for r in rows]) for name in names}
     means = {name: s[0] for name, s in stats.items()}
@@ -407,7 +431,7 @@ def summarize_rows(spec: StudySpec, rows: list[dict], constraints, objective: bo
         "per_seed": [{"seed": r["seed"], **r["metrics"]} for r in rows],
         "nodes": sorted({r["node_id"] for r in rows}),
     }
-    if objective:
+    if spec.objective.formula.names <= set(names):
         value, low, high, n = mean_ci([spec.objective.formula(r["metrics"]) for r in rows])
         out["objective"] = {"mean": value, "low": low, "high": high, "n": n}
     return out

@@ -1,7 +1,8 @@
 """Safe objective and constraint formulas over a trial's metrics, parsed with :mod:`ast`.
 
 An objective is a metric's name or a small arithmetic expression of metric names
-(``iae_position + 2 * overshoot_height``); a constraint is such an expression, one
+(``iae_position + 2 * overshoot_height``; a companion run's metrics are dotted,
+``swarm.landings``); a constraint is such an expression, one
 comparison (``== != < <= > >=``) and another (``finken_finken_collisions == 0``).
 Numbers, metric names, ``+ - * / **``, unary ``-`` and the functions ``abs min max
 sqrt log exp`` are allowed; anything else — attributes, subscripts, calls of other
@@ -123,6 +124,15 @@ def _parse(source: str, what: str) -> ast.Expression:
         raise FinkenError(f"{what} = {source!r} is not a valid formula: {error.msg}") from None
 
 
+def _dotted(node: ast.AST) -> str | None:
+    """``a.b.c`` for a chain of names, else None."""
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    return ".".join([node.id, *reversed(parts)]) if isinstance(node, ast.Name) else None
+
+
 def _build_formula(source: str, root: ast.AST, known: frozenset[str], what: str) -> Formula:
     names: set[str] = set()
 
@@ -143,6 +153,10 @@ def _build_formula(source: str, root: ast.AST, known: frozenset[str], what: str)
                 raise refuse(f"unknown metric {node.id!r}; the metrics are {', '.join(sorted(known))}")
             names.add(node.id)
             name = node.id
+            return lambda values: float(values[name])
+        if isinstance(node, ast.Attribute) and _dotted(node) in known:  # a companion run's metric: swarm.landings
+            name = _dotted(node)
+            names.add(name)
             return lambda values: float(values[name])
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
             inner = build(node.operand)

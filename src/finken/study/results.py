@@ -86,7 +86,8 @@ def table_columns(spec: StudySpec, records: list[dict[str, Any]]) -> dict[str, l
         columns[key] = []
     for name in ("objective", "objective_ci_low", "objective_ci_high", "feasible"):
         columns[name] = []
-    for name in spec.metrics:
+    companions = [f"{a.name}.{m}" for a in spec.also_runs for m in a.metrics]
+    for name in (*spec.metrics, *companions):
         for prefix in ("mean", "ci_low", "ci_high"):
             columns[f"{prefix}.{name}"] = []
     for k in range(n_seeds):
@@ -107,7 +108,7 @@ def table_columns(spec: StudySpec, records: list[dict[str, Any]]) -> dict[str, l
         columns["objective_ci_low"].append(r.get("objective_low", nan) if complete else nan)
         columns["objective_ci_high"].append(r.get("objective_high", nan) if complete else nan)
         columns["feasible"].append(bool(r.get("feasible")) if complete else None)
-        for name in spec.metrics:
+        for name in (*spec.metrics, *companions):
             for prefix, part in (("mean", "mean"), ("ci_low", "low"), ("ci_high", "high")):
                 columns[f"{prefix}.{name}"].append(r.get(part, {}).get(name, nan) if complete else nan)
         seeds = r.get("seeds", []) if complete else []

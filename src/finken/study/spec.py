@@ -115,6 +115,18 @@ class Validation:
 
 
 @dataclass(frozen=True)
+class AlsoRun:
+    """Another scenario every trial also runs with its values; its metrics are ``NAME.metric`` in constraints."""
+
+    name: str
+    scenario: str
+    parameters: dict[str, Any]
+    seeds: tuple[int, ...]
+    duration: float
+    metrics: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class StudySpec:
     """A checked study; :attr:`raw` is the file's table (kept in the study directory)."""
 
@@ -135,11 +147,12 @@ class StudySpec:
     validations: tuple[Validation, ...]
     metrics: tuple[str, ...]
     raw: dict[str, Any] = field(repr=False)
+    also_runs: tuple[AlsoRun, ...] = ()
     source: str = ""
 
-    def parameters_for(self, values: dict[str, Any]) -> dict[str, Any]:
-        """The fixed parameters with a trial's values (by dimension key) spread over every key they set."""
-        tree = dict(self.fixed)
+    def parameters_for(self, values: dict[str, Any], fixed: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The fixed parameters (or ``fixed``) with a trial's values spread over every key they set."""
+        tree = dict(self.fixed if fixed is None else fixed)
         for dim in self.dimensions:
             if dim.key in values:
                 for key in dim.keys:
@@ -224,7 +237,9 @@ def spec_from_dict(
     raw["seeds"] = seed_table
 
     metrics = metric_names(cls, fixed, start)
-    objective = _objective(_table(raw, "objective"), metrics)
+    also_runs = tuple(_also_run(entry, k, base, dimensions, metrics) for k, entry in enumerate(_list(raw, "also_run")))
+    companions = tuple(f"{a.name}.{m}" for a in also_runs for m in a.metrics)
+    objective = _objective(_table(raw, "objective"), metrics, companions)
 
     budget = _table(raw, "budget")
     _only(budget, ("trials", "time"), "budget")
@@ -276,6 +291,7 @@ def spec_from_dict(
         validations=validations,
         metrics=metrics,
         raw=raw,
+        also_runs=also_runs,
     )
 
 
@@ -346,7 +362,9 @@ def _flatten(tree: dict[str, Any], prefix: str, stop=None) -> dict[str, Any]:
 
 def _dimensions(table: dict[str, Any], cls: type[Scenario]) -> tuple[Dimension, ...]:
     leaves = params.leaves(cls.Parameters)
-    flat = _flatten(table, "search", stop=lambda t: bool(set(t) & set(KINDS)))
+    flat = _flatten(
+        table, "search", stop=lambda t: bool(set(t) & set(KINDS)) or not any(isinstance(v, dict) for v in t.values())
+    )
     dims = []
     for key, value in flat.items():
         where = f"search.{key}"
@@ -413,7 +431,7 @@ def _dimensions(table: dict[str, Any], cls: type[Scenario]) -> tuple[Dimension, 
     return tuple(dims)
 
 
-def _objective(table: dict[str, Any], metrics: tuple[str, ...]) -> Objective:
+def _objective(table: dict[str, Any], metrics: tuple[str, ...], companions: tuple[str, ...] = ()) -> Objective:
     _only(table, ("metric", "expression", "direction", "constraints"), "objective")
     if ("metric" in table) == ("expression" in table):
         raise FinkenError(
@@ -433,15 +451,41 @@ def _objective(table: dict[str, Any], metrics: tuple[str, ...]) -> Objective:
     direction = table.get("direction", "minimize")
     if direction not in ("minimize", "maximize"):
         raise FinkenError(f'objective.direction = {direction!r} must be "minimize" or "maximize"')
-    return Objective(
-        source, direction, formula, _constraints(table.get("constraints", []), metrics, "objective.constraints")
-    )
+    constraints = _constraints(table.get("constraints", []), metrics + companions, "objective.constraints")
+    return Objective(source, direction, formula, constraints)
 
 
 def _constraints(entries: Any, metrics: tuple[str, ...], what: str) -> tuple[Constraint, ...]:
     if not isinstance(entries, list):
         raise FinkenError(f'{what} must be a list of comparisons, e.g. ["finken_finken_collisions == 0"]')
     return tuple(parse_constraint(c, metrics, f"{what}[{k}]") for k, c in enumerate(entries))
+
+
+def _also_run(entry: Any, k: int, base: Path | None, dimensions, metrics: tuple[str, ...]) -> AlsoRun:
+    what = f"also_run[{k}]"
+    if not isinstance(entry, dict):
+        raise FinkenError(f"{what} must be a table ([[also_run]])")
+    _only(entry, ("name", "scenario", "parameters", "seeds", "seeds_start", "duration"), what)
+    name = entry.get("name")
+    if not isinstance(name, str) or not name.isidentifier() or name in metrics:
+        raise FinkenError(
+            f"{what}.name = {name!r} must be a plain name that is not a metric (its metrics are NAME.metric)"
+        )
+    reference = _scenario_reference(entry.get("scenario"), base, f"{what}.scenario")
+    cls = scenarios.load(reference)
+    fixed = _flatten(entry.get("parameters", {}), f"{what}.parameters")
+    leaves = params.leaves(cls.Parameters)
+    for dim in dimensions:
+        for key in dim.keys:
+            if key not in leaves:
+                raise FinkenError(f"{what}: the searched {key} is not a parameter of the {cls.name} scenario")
+    _build(cls, fixed, f"{what}.parameters")
+    count = _integer(entry, "seeds", 3, 1, f"{what}.")
+    start = _integer(entry, "seeds_start", 0, 0, f"{what}.")
+    duration = _number(entry, "duration", cls.duration, above=0, prefix=f"{what}.")
+    entry.update(scenario=reference, duration=duration)
+    found = metric_names(cls, fixed, start)
+    return AlsoRun(name, reference, fixed, tuple(range(start, start + count)), duration, found)
 
 
 def _validation(entry: Any, k: int, base: Path | None) -> Validation:
