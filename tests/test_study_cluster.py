@@ -14,6 +14,7 @@ Ray or the namespace is unavailable; in CI it must run.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -63,10 +64,8 @@ def _processes_using(directory: str) -> list[int]:
 def _stop(directory: str) -> None:
     for sig in (signal.SIGTERM, signal.SIGKILL):
         for pid in _processes_using(directory):
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, sig)
-            except ProcessLookupError:
-                pass
         deadline = time.monotonic() + 10
         while _processes_using(directory) and time.monotonic() < deadline:
             time.sleep(0.2)

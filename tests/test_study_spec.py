@@ -12,7 +12,7 @@ from finken.cli import main
 from finken.errors import FinkenError
 from finken.study.expression import parse_constraint, parse_formula
 from finken.study.spec import load_spec
-from finken.study.trial import mean_ci
+from finken.study.stats import mean_ci
 
 TOY = Path(__file__).parent / "data" / "toy_study_scenario.py"
 GOOD = f"""

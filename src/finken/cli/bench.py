@@ -17,7 +17,7 @@ def register(subparsers) -> None:
         "--seeds",
         type=whole_number(1),
         default=None,
-        help="seeds per case for 'landscape' (default 50) and 'aggregation' (default 20)",
+        help="seeds per case for 'landscape' (default 50) and 'aggregation' (default 20), per trial for 'study' (5)",
     )
     parser.set_defaults(func=run_benchmark)
 
@@ -52,6 +52,14 @@ def _aggregation(args) -> dict:
     return aggregation.run(seeds=args.seeds or 20, duration=30.0 if args.quick else 120.0)
 
 
+def _study(args) -> dict:
+    from ..bench import study
+
+    if args.quick:
+        return study.run(trials=12, seeds=3, duration=30.0)
+    return study.run(seeds=args.seeds or study.SEEDS)
+
+
 def _viewer(args) -> dict:
     from ..bench import viewer
 
@@ -65,6 +73,7 @@ BENCHMARKS = {
     "landscape": _landscape,
     "viewer": _viewer,
     "aggregation": _aggregation,
+    "study": _study,
 }
 
 

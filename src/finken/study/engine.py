@@ -24,7 +24,6 @@ What happens to a trial:
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import os
 import signal
@@ -45,36 +44,15 @@ from .. import parameters as params
 from ..errors import FinkenError
 from . import results
 from .spec import StudySpec
-from .trial import mean_ci, run_seeds
+from .stats import mean_ci
+from .worker import trial_task
 
 __all__ = ["Cluster", "StudyRunner", "connect", "run_study"]
 
 JOURNAL = "study.journal"
+#: Seconds between two rewrites of trials.parquet/.csv while a study runs.
+TABLE_EVERY = 5.0
 STUDY_NAME = "finken-study"
-
-
-@ray.remote(num_cpus=1, max_retries=3, retry_exceptions=False)
-def _trial_task(
-    reference: str, tree: dict, seeds: list[int], duration: float, marker: str | None, companions: tuple = ()
-) -> dict:
-    """One trial (or one chunk of held-out seeds) in a Ray worker; records where it ran.
-
-    ``companions`` are (name, reference, tree, seeds, duration) of the study's also-runs.
-    """
-    context = ray.get_runtime_context()
-    where = {"node_id": context.get_node_id(), "node_ip": ray.util.get_node_ip_address(), "pid": os.getpid()}
-    path = None
-    if marker is not None and os.path.isdir(os.path.dirname(marker)):  # the study directory is reachable here
-        path = f"{marker}-{os.getpid()}.json"
-        with open(path, "w") as file:
-            json.dump({**where, "started": time.time()}, file)
-    try:
-        out = {**run_seeds(reference, tree, seeds, duration), **where}
-        out["also"] = {name: run_seeds(*rest) for name, *rest in companions}
-        return out
-    finally:
-        if path is not None:
-            Path(path).unlink(missing_ok=True)
 
 
 @dataclass
@@ -129,6 +107,7 @@ class StudyRunner:
         self.storage = JournalStorage(JournalFileBackend(str(self.directory / JOURNAL)))
         self.records: list[dict[str, Any]] = results.read_records(self.directory)
         self.distributions = _distributions(self.spec)
+        self._tables_written = -math.inf
         (self.directory / "running").mkdir(exist_ok=True)
 
     # ------------------------------------------------------------- the study
@@ -237,7 +216,7 @@ class StudyRunner:
                         (a.name, a.scenario, spec.parameters_for(trial.params, a.parameters), list(a.seeds), a.duration)
                         for a in spec.also_runs
                     )
-                    ref = _trial_task.remote(spec.scenario, tree, list(spec.seeds), spec.duration, marker, companions)
+                    ref = trial_task.remote(spec.scenario, tree, list(spec.seeds), spec.duration, marker, companions)
                     inflight[ref] = (trial, time.time())
                 if not inflight:
                     break
@@ -313,10 +292,17 @@ class StudyRunner:
         }
 
     def _write(self, record: dict[str, Any]) -> None:
-        """Append the finished trial to the journal of records and rewrite the tables (nothing lost)."""
+        """Append the finished trial to ``trials.jsonl`` (on disk before anything else happens).
+
+        The tables are rewritten from the records at most every :data:`TABLE_EVERY` seconds
+        (and at the end), so a long study does not spend its time rewriting them.
+        """
         self.records.append(record)
         results.append_record(self.directory, record)
-        results.write_tables(self.directory, self.spec, self.records)
+        now = time.monotonic()
+        if now - self._tables_written >= TABLE_EVERY:
+            results.write_tables(self.directory, self.spec, self.records)
+            self._tables_written = now
         for stale in (self.directory / "running").glob(f"trial-{record['number']}-*.json"):
             stale.unlink(missing_ok=True)
 
@@ -327,7 +313,7 @@ class StudyRunner:
 
     def _run_many(self, reference: str, tree: dict, seeds: tuple[int, ...], duration: float) -> list[dict[str, Any]]:
         """``seeds`` in chunks over the cluster; the per-seed outputs in seed order."""
-        refs = [_trial_task.remote(reference, tree, chunk, duration, None) for chunk in self._chunks(seeds)]
+        refs = [trial_task.remote(reference, tree, chunk, duration, None) for chunk in self._chunks(seeds)]
         outputs = ray.get(refs)
         rows = []
         for out in outputs:

@@ -1,0 +1,35 @@
+"""Means and 95 % confidence intervals of a trial's per-seed numbers."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+__all__ = ["mean_ci"]
+
+
+def mean_ci(values: Any, level: float = 0.95) -> tuple[float, float, float, int]:
+    """(mean, low, high of the ``level`` confidence interval, count), NaNs left out.
+
+    A 0/1 metric (a share of seeds, e.g. ``aggregated_end``) gets Wilson's score
+    interval, which stays inside [0, 1] and is not empty when every seed agrees; any
+    other metric Student's t interval. One value has no interval (NaN bounds).
+    """
+    x = np.asarray(values, dtype=float)
+    x = x[~np.isnan(x)]
+    n = len(x)
+    if n == 0:
+        return math.nan, math.nan, math.nan, 0
+    mean = float(x.mean())
+    z = float(stats.norm.ppf(0.5 + level / 2))
+    if np.all((x == 0) | (x == 1)):
+        centre = (mean + z * z / (2 * n)) / (1 + z * z / n)
+        half = z / (1 + z * z / n) * math.sqrt(mean * (1 - mean) / n + z * z / (4 * n * n))
+        return mean, max(0.0, centre - half), min(1.0, centre + half), n
+    if n == 1:
+        return mean, math.nan, math.nan, 1
+    half = float(stats.t.ppf(0.5 + level / 2, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n)
+    return mean, mean - half, mean + half, n
