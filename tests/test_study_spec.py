@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import textwrap
 from pathlib import Path
 
@@ -110,7 +111,8 @@ BAD = [
     ("[objective]\nexpression = \"__import__('os')\"", "Call is not allowed"),
     ('[objective]\nmetric = "loss"\ndirection = "up"', "objective.direction = 'up'"),
     ('[objective]\nmetric = "loss"\nconstraints = ["loss"]', "constraints[0] = 'loss' must be one comparison"),
-    ('[objective]\nmetric = "loss"\nconstraints = ["loss.real < 1"]', "Attribute is not allowed"),
+    ('[objective]\nmetric = "loss"\nconstraints = ["loss.real < 1"]', "unknown metric 'loss.real'"),
+    ('[objective]\nmetric = "loss"\nconstraints = ["(1).real < 1"]', "Attribute is not allowed"),
     ("[seeds]\nper_trial = 0", "seeds.per_trial = 0 must be an integer of at least 1"),
     ("[seeds]\nheld_out = 3\nheld_out_start = 2", "seeds.held_out_start = 2: the held-out seeds overlap"),
     ("[seeds]\ncount = 3", "seeds.count is not a key of [seeds]"),
@@ -184,7 +186,7 @@ def test_formulas_evaluate_and_constraints_measure_their_violation():
     assert eq.holds({"a": 0.0}) and eq.violation({"a": 2.0}) == 2.0 and not eq.holds({"a": math.nan})
     strict = parse_constraint("a > 1", ["a"], "c")
     assert not strict.holds({"a": 1.0}) and strict.holds({"a": 1.5})
-    for bad in ("a.__class__", "a[0]", "'x'", "open('f')", "lambda: 1", "a if a else 1", "a % 2"):
+    for bad in ("(a).__class__.x()", "a[0]", "'x'", "open('f')", "lambda: 1", "a if a else 1", "a % 2"):
         with pytest.raises(FinkenError, match="objective = "):
             parse_formula(bad, ["a"], "objective")
 
@@ -197,3 +199,41 @@ def test_mean_and_interval():
     assert share == 0.45 and low == pytest.approx(0.2582, abs=1e-3) and high == pytest.approx(0.6579, abs=1e-3)
     _, low, high, _ = mean_ci([1] * 50)
     assert high == 1.0 and low == pytest.approx(0.9287, abs=1e-3)
+
+
+STUDIES = sorted((Path(__file__).parent.parent / "studies").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.name)
+def test_the_shipped_study_files_load(path):
+    spec = load_spec(path)
+    assert spec.dimensions and spec.trials >= 1
+
+
+def test_a_companion_run_adds_its_metrics_to_the_constraints(tmp_path):
+    path = write(
+        tmp_path,
+        """
+        scenario = "step-response"
+        [search]
+        pid.z.p = {uniform = [1, 10]}
+        [[also_run]]
+        name = "swarm"
+        scenario = "swarm"
+        seeds = 2
+        duration = 5
+        [objective]
+        metric = "iae_height"
+        constraints = ["swarm.landings == 0"]
+        """,
+    )
+    spec = load_spec(path)
+    (also,) = spec.also_runs
+    assert also.name == "swarm" and also.seeds == (0, 1) and also.duration == 5 and "landings" in also.metrics
+    assert spec.parameters_for({"pid.z.p": 3.0}, also.parameters) == {"pid.z.p": 3.0}
+    bad = write(tmp_path, path.read_text().replace('"swarm.landings == 0"', '"swarm.lands == 0"'), "bad.toml")
+    with pytest.raises(FinkenError, match=re.escape("unknown metric 'swarm.lands'; the metrics are")):
+        load_spec(bad)
+    toy = write(tmp_path, path.read_text().replace('scenario = "swarm"', f'scenario = "{TOY}"'), "toy.toml")
+    with pytest.raises(FinkenError, match=re.escape("also_run[0]: the searched pid.z.p is not a parameter of the toy")):
+        load_spec(toy)

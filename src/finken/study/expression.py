@@ -154,8 +154,10 @@ def _build_formula(source: str, root: ast.AST, known: frozenset[str], what: str)
             names.add(node.id)
             name = node.id
             return lambda values: float(values[name])
-        if isinstance(node, ast.Attribute) and _dotted(node) in known:  # a companion run's metric: swarm.landings
+        if isinstance(node, ast.Attribute) and _dotted(node) is not None:  # a companion run's metric: swarm.landings
             name = _dotted(node)
+            if name not in known:
+                raise refuse(f"unknown metric {name!r}; the metrics are {', '.join(sorted(known))}")
             names.add(name)
             return lambda values: float(values[name])
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):

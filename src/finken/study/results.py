@@ -437,7 +437,7 @@ def show(directory: Path) -> list[str]:
         )
     best = best_record(records, spec)
     if best is None:
-        lines.append("  best: none yet")
+        lines.append("  best: no trial meets the constraints yet")
     else:
         lines.append(
             f"  best: trial {best['number']}, {spec.objective.source} = {best['objective']:.4g} "

@@ -74,6 +74,7 @@ _TOP = {
     "budget",
     "sampler",
     "validate",
+    "also_run",
 }
 
 
