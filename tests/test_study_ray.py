@@ -270,3 +270,53 @@ def test_a_resumed_study_keeps_its_search_state(tmp_path):
     assert len(a) == len(b) == 9
     assert [r["params"] for r in a] == [r["params"] for r in b]
     assert len({(r["params"]["x"], r["params"]["y"]) for r in a}) == 9
+
+
+def test_a_grid_runs_every_point_once_and_a_time_budget_stops_a_study(tmp_path):
+    grid = study_file(
+        tmp_path,
+        """
+        [search]
+        x = {grid = [0.25, 0.5, 0.75]}
+        mode = {choice = ["a", "b"]}
+        [seeds]
+        per_trial = 1
+        [objective]
+        metric = "loss"
+        """,
+        name="grid",
+    )
+    run = finken("study", str(grid), "--cpus", "2", "--quiet", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    rows = records(tmp_path / "out" / "study-grid")
+    points = sorted((r["params"]["x"], r["params"]["mode"]) for r in rows)
+    assert points == [(x, m) for x in (0.25, 0.5, 0.75) for m in ("a", "b")]
+    best = min(rows, key=lambda r: r["objective"])
+    assert best["params"] == {"x": 0.25, "mode": "a"}
+
+    timed = study_file(
+        tmp_path,
+        """
+        [parameters]
+        sleep = 0.5
+        [search]
+        x = {uniform = [-1, 1]}
+        [seeds]
+        per_trial = 1
+        [objective]
+        metric = "loss"
+        [budget]
+        trials = 500
+        time = 4
+        [sampler]
+        name = "random"
+        """,
+        name="timed",
+    )
+    run = finken("study", str(timed), "--cpus", "1", "--quiet", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    rows = records(tmp_path / "out" / "study-timed")
+    assert 1 <= len(rows) <= 16  # about 4 s of 0.5 s trials (the first one starts the worker), not 500
+    last_asked = max(r["finished"] - r["wall_s"] for r in rows)
+    first_asked = min(r["finished"] - r["wall_s"] for r in rows)
+    assert last_asked - first_asked < 4.0  # no trial was asked for after the time was up

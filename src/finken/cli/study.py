@@ -63,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
         directory = Path(args.resume)
         raw = _stored(directory)
         spec = spec_from_dict(raw, trials=args.trials)
+        if args.trials:  # the new budget is the study's from now on
+            results.write_json(directory / results.SPEC, spec.raw)
     else:
         if not args.study:
             raise FinkenError("give a study file (finken study STUDY.toml), --resume DIR or show DIR")

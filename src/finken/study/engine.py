@@ -24,6 +24,7 @@ What happens to a trial:
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 import signal
@@ -163,9 +164,11 @@ class StudyRunner:
         previous = signal.signal(signal.SIGTERM, _raise_interrupt)
         try:
             self._trials(study)
-            if self.spec.held_out and not (self.directory / results.HELD_OUT).exists():
+            best = results.best_record(self.records, spec)
+            number = best["number"] if best is not None else None
+            if spec.held_out and _checked_trial(self.directory / results.HELD_OUT) != number:
                 self._held_out()
-            if self.spec.validations and not (self.directory / results.VALIDATION).exists():
+            if spec.validations and _checked_trial(self.directory / results.VALIDATION) != number:
                 self._validate()
         except KeyboardInterrupt:
             interrupted = True
@@ -435,6 +438,14 @@ def _distributions(spec: StudySpec) -> dict[str, optuna.distributions.BaseDistri
         else:
             out[dim.key] = optuna.distributions.CategoricalDistribution(list(dim.values))
     return out
+
+
+def _checked_trial(path: Path) -> int | None:
+    """The trial a held-out or validation file checked (None: no file yet); a later best is checked again."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8")).get("trial")
+    except (OSError, ValueError):
+        return None
 
 
 def _error_text(error: BaseException) -> str:
