@@ -207,6 +207,8 @@ def run(trials: int = TRIALS, seeds: int = SEEDS, duration: float = DURATION, tu
     out["ratios"] = {
         "study_1cpu_over_plain": round(one["trials_wall_s"] / plain["wall_s"], 3),
         "study_1cpu_end_to_end_over_plain": round(one["end_to_end_s"] / plain["wall_s"], 3),
+        # the trials' wall time over the simulation time they did: the engine's own share, whatever the load
+        "study_1cpu_engine_limited_over_plain": round(1 / one["slot_efficiency"], 3),
         "speedup_2cpu_over_1cpu": round(one["trials_wall_s"] / two["trials_wall_s"], 3),
         "engine_limited_speedup_2cpu": round(2 * two["slot_efficiency"] / one["slot_efficiency"], 3),
     }

@@ -24,7 +24,9 @@ def register(subparsers) -> None:
         "study",
         usage="finken study STUDY.toml [options] | finken study --resume DIR | finken study show DIR",
         help="a parameter study of a scenario on Ray (local or a cluster); 'show DIR' summarises one",
-        description=__doc__.splitlines()[0],
+        description="Run a parameter study of a scenario from a study file (studies/ has examples) on a local Ray "
+        "or a Ray cluster, into a new study directory; --resume DIR continues one; 'finken study show DIR' "
+        "summarises one, finished or running.",
     )
     parser.add_argument("study", nargs="?", metavar="STUDY.toml", help="the study file (or 'show')")
     parser.add_argument("directory", nargs="?", metavar="DIR", help=argparse.SUPPRESS)

@@ -139,8 +139,14 @@ class StudyRunner:
         count = 0
         for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
             done = by_number.get(trial.number)
-            if done is not None and done["state"] == "COMPLETE":  # written, but not told before the driver died
-                study.tell(trial.number, done["objective"])
+            if done is not None:  # recorded, but not told before the driver died
+                if done["state"] == "COMPLETE":
+                    study.tell(trial.number, done["objective"])
+                else:
+                    study.tell(trial.number, state=TrialState.FAIL)
+                continue
+            if set(trial.params) != set(self.distributions):  # the driver died while asking: nothing ran
+                study.tell(trial.number, state=TrialState.FAIL)
                 continue
             if done is None:
                 record = self._failure(trial.number, trial.params, "interrupted: its driver stopped", interrupted=True)
