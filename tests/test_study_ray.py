@@ -50,18 +50,23 @@ def records(directory: Path) -> list[dict]:
 def test_a_tiny_study_end_to_end(tmp_path):
     path = study_file(
         tmp_path,
-        """
+        f"""
         [parameters]
         fail_above = 0.9
         [search]
-        x = {uniform = [-1, 1]}
-        y = {int = [0, 4]}
+        x = {{uniform = [-1, 1]}}
+        y = {{int = [0, 4]}}
         [seeds]
         per_trial = 3
         held_out = 4
+        [[also_run]]
+        name = "again"
+        scenario = "{TOY}"
+        parameters = {{mode = "c"}}
+        seeds = 1
         [objective]
         metric = "loss"
-        constraints = ["collisions == 0", "x_seen < 0.8"]
+        constraints = ["collisions == 0", "x_seen < 0.8", "again.loss >= 1"]
         [budget]
         trials = 14
         [sampler]
@@ -83,7 +88,8 @@ def test_a_tiny_study_end_to_end(tmp_path):
         expected = (r["params"]["x"] - 0.3) ** 2 + (r["params"]["y"] - 2) ** 2 / 10 + 0.001
         assert r["objective"] == pytest.approx(expected)  # mean over seeds 0, 1, 2 of the seed term 0, 1, 2 ms
         assert r["objective_low"] < r["objective"] < r["objective_high"]
-        assert r["feasible"] == (r["params"]["x"] < 0.8)
+        assert r["feasible"] == (r["params"]["x"] < 0.8)  # the companion's loss (mode c adds 1) is always ≥ 1
+        assert r["mean"]["again.loss"] == pytest.approx(expected + 1 - 0.001)  # its one seed, 0
         assert r["node_id"] and r["pid"] > 0
     best = min((r for r in complete if r["feasible"]), key=lambda r: r["objective"])
 
@@ -109,6 +115,7 @@ def test_a_tiny_study_end_to_end(tmp_path):
     held = json.loads((out / "heldout.json").read_text())
     assert held["trial"] == best["number"] and held["seeds"] == [100000, 100001, 100002, 100003]
     assert held["best"]["objective"]["n"] == 4 and held["baseline"]["metrics"]["x_seen"]["mean"] == 0.0
+    assert held["best"]["constraints"] == {"collisions == 0": True, "x_seen < 0.8": True}
     for name in ("history.png", "parameters.png", "importances.png", "summary.json"):
         assert (out / name).stat().st_size > 1000 or name == "summary.json"
     shown = finken("study", "show", str(out), cwd=tmp_path)

@@ -195,10 +195,11 @@ def test_mean_and_interval():
     mean, low, high, n = mean_ci([1.0, 2.0, 3.0, math.nan])
     assert (mean, n) == (2.0, 3)
     assert high - mean == pytest.approx(4.302653 * 1 / math.sqrt(3), rel=1e-5)  # t(0.975, 2) · s / √n
-    share, low, high, n = mean_ci([1] * 9 + [0] * 11)  # a share: Wilson's interval
+    share, low, high, n = mean_ci([1] * 9 + [0] * 11, share=True)  # a share: Wilson's interval
     assert share == 0.45 and low == pytest.approx(0.2582, abs=1e-3) and high == pytest.approx(0.6579, abs=1e-3)
-    _, low, high, _ = mean_ci([1] * 50)
+    _, low, high, _ = mean_ci([1] * 50, share=True)
     assert high == 1.0 and low == pytest.approx(0.9287, abs=1e-3)
+    assert mean_ci([0.0] * 5)[1:3] == (0.0, 0.0)  # a number that is 0 every time is not a share
 
 
 STUDIES = sorted((Path(__file__).parent.parent / "studies").glob("*.toml"))

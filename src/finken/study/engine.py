@@ -327,7 +327,15 @@ class StudyRunner:
         rows = []
         for out in outputs:
             for seed, metrics, wall in zip(out["seeds"], out["metrics"], out["episode_wall_s"], strict=True):
-                rows.append({"seed": seed, "metrics": metrics, "wall_s": wall, "node_id": out["node_id"]})
+                rows.append(
+                    {
+                        "seed": seed,
+                        "metrics": metrics,
+                        "wall_s": wall,
+                        "node_id": out["node_id"],
+                        "shares": out["shares"],
+                    }
+                )
         return sorted(rows, key=lambda r: r["seed"])
 
     def _held_out(self) -> None:
@@ -375,14 +383,16 @@ def evaluate(spec: StudySpec, out: dict[str, Any]) -> dict[str, Any]:
     per_seed = out["metrics"]
     objective = spec.objective
     names = spec.metrics
-    stats = {name: mean_ci([m.get(name, math.nan) for m in per_seed]) for name in names}
+    shares = set(out.get("shares", []))
+    stats = {name: mean_ci([m.get(name, math.nan) for m in per_seed], share=name in shares) for name in names}
     means = {name: stats[name][0] for name in names}
     low = {name: stats[name][1] for name in names}
     high = {name: stats[name][2] for name in names}
     for also in spec.also_runs:  # the companion runs' means count in the constraints
         runs = out.get("also", {}).get(also.name, {"metrics": [], "episode_wall_s": []})
         for metric in also.metrics:
-            mean, lo, hi, _n = mean_ci([m.get(metric, math.nan) for m in runs["metrics"]])
+            share = metric in runs.get("shares", [])
+            mean, lo, hi, _n = mean_ci([m.get(metric, math.nan) for m in runs["metrics"]], share=share)
             key = f"{also.name}.{metric}"
             means[key], low[key], high[key] = mean, lo, hi
     sim_wall = float(sum(out["episode_wall_s"])) + sum(
@@ -418,11 +428,13 @@ def summarize_rows(spec: StudySpec, rows: list[dict], constraints) -> dict[str, 
     """Means and intervals of every metric over ``rows`` (one per seed), whether the constraints hold,
     and the objective where the rows have its metrics (another scenario may not)."""
     names = sorted({k for r in rows for k in r["metrics"]})
-    stats = {name: mean_ci([r["metrics"].get(name, math.nan) for r in rows]) for name in names}
+    shares = {k for r in rows for k in r.get("shares", [])}
+    stats = {name: mean_ci([r["metrics"].get(name, math.nan) for r in rows], share=name in shares) for name in names}
     means = {name: s[0] for name, s in stats.items()}
     out: dict[str, Any] = {
         "metrics": {name: {"mean": s[0], "low": s[1], "high": s[2], "n": s[3]} for name, s in stats.items()},
-        "constraints": {c.source: c.holds(means) for c in constraints},
+        # the constraints on these rows' own metrics (a companion run's are checked by [[validate]])
+        "constraints": {c.source: c.holds(means) for c in constraints if c.names <= set(names)},
         "per_seed": [{"seed": r["seed"], **r["metrics"]} for r in rows],
         "nodes": sorted({r["node_id"] for r in rows}),
     }

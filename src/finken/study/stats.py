@@ -11,12 +11,12 @@ from scipy import stats
 __all__ = ["mean_ci"]
 
 
-def mean_ci(values: Any, level: float = 0.95) -> tuple[float, float, float, int]:
+def mean_ci(values: Any, level: float = 0.95, share: bool = False) -> tuple[float, float, float, int]:
     """(mean, low, high of the ``level`` confidence interval, count), NaNs left out.
 
-    A 0/1 metric (a share of seeds, e.g. ``aggregated_end``) gets Wilson's score
-    interval, which stays inside [0, 1] and is not empty when every seed agrees; any
-    other metric Student's t interval. One value has no interval (NaN bounds).
+    A yes/no metric (``share``: its mean is a share of seeds, e.g. ``aggregated_end``)
+    gets Wilson's score interval, which stays inside [0, 1] and is not empty when every
+    seed agrees; any other metric Student's t interval. One value has no interval.
     """
     x = np.asarray(values, dtype=float)
     x = x[~np.isnan(x)]
@@ -25,7 +25,7 @@ def mean_ci(values: Any, level: float = 0.95) -> tuple[float, float, float, int]
         return math.nan, math.nan, math.nan, 0
     mean = float(x.mean())
     z = float(stats.norm.ppf(0.5 + level / 2))
-    if np.all((x == 0) | (x == 1)):
+    if share and np.all((x == 0) | (x == 1)):
         centre = (mean + z * z / (2 * n)) / (1 + z * z / n)
         half = z / (1 + z * z / n) * math.sqrt(mean * (1 - mean) / n + z * z / (4 * n * n))
         return mean, max(0.0, centre - half), min(1.0, centre + half), n

@@ -46,17 +46,20 @@ def run_seeds(reference: str, tree: dict[str, Any], seeds: list[int], duration: 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         scenario = cls(params.build(cls.Parameters, tree))
-    per_seed, walls = [], []
+    per_seed, walls, shares = [], [], set()
     for seed in seeds:
         start = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             episode = run_episode(scenario, int(seed), duration=duration)
         walls.append(time.perf_counter() - start)
-        per_seed.append(numeric_summary(episode.summary()))
+        summary = episode.summary()
+        shares |= {key for key, value in summary.items() if isinstance(value, bool)}
+        per_seed.append(numeric_summary(summary))
     return {
         "seeds": [int(s) for s in seeds],
         "metrics": per_seed,
+        "shares": sorted(shares),  # yes/no metrics: their mean is a share of seeds
         "episode_wall_s": walls,
         "pid": os.getpid(),
         "warnings": sorted({str(w.message) for w in caught}),
