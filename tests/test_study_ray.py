@@ -327,3 +327,42 @@ def test_a_grid_runs_every_point_once_and_a_time_budget_stops_a_study(tmp_path):
     last_asked = max(r["finished"] - r["wall_s"] for r in rows)
     first_asked = min(r["finished"] - r["wall_s"] for r in rows)
     assert last_asked - first_asked < 4.0  # no trial was asked for after the time was up
+
+
+def test_ctrl_c_stops_a_study_that_resumes_where_it_stopped(tmp_path):
+    path = study_file(
+        tmp_path,
+        """
+        [parameters]
+        sleep = 0.4
+        [search]
+        x = {uniform = [-1, 1]}
+        [seeds]
+        per_trial = 1
+        [objective]
+        metric = "loss"
+        [budget]
+        trials = 10
+        """,
+    )
+    out = tmp_path / "study"
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "finken.cli", "study", str(path), "--cpus", "2", "--out", str(out), "--quiet"],
+        cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        _wait_for(lambda: (out / "trials.jsonl").exists() and len(records(out)) >= 3, 120, "3 finished trials")
+        driver.send_signal(signal.SIGINT)
+        _stdout, stderr = driver.communicate(timeout=120)
+    finally:
+        driver.kill()
+    assert driver.returncode == 130, stderr
+    assert f"continue with: finken study --resume {out}" in stderr
+    stopped = records(out)
+    assert any(r.get("interrupted") for r in stopped)  # the trials in flight, failed and enqueued again
+    assert (out / "trials.parquet").exists() and (out / "history.png").exists()  # results of what finished
+    resumed = finken("study", "--resume", str(out), "--cpus", "2", "--quiet", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    complete = [r for r in records(out) if r["state"] == "COMPLETE"]
+    assert len(complete) == 10
+    assert len({r["params"]["x"] for r in complete}) == 10
