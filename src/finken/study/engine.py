@@ -148,9 +148,7 @@ class StudyRunner:
             if set(trial.params) != set(self.distributions):  # the driver died while asking: nothing ran
                 study.tell(trial.number, state=TrialState.FAIL)
                 continue
-            if done is None:
-                record = self._failure(trial.number, trial.params, "interrupted: its driver stopped", interrupted=True)
-                self._write(record)
+            self._write(self._failure(trial.number, trial.params, "interrupted: its driver stopped", interrupted=True))
             study.tell(trial.number, state=TrialState.FAIL)
             study.enqueue_trial(trial.params, user_attrs={"retry_of": trial.number})
             count += 1
