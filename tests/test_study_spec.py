@@ -238,3 +238,37 @@ def test_a_companion_run_adds_its_metrics_to_the_constraints(tmp_path):
     toy = write(tmp_path, path.read_text().replace('scenario = "swarm"', f'scenario = "{TOY}"'), "toy.toml")
     with pytest.raises(FinkenError, match=re.escape("also_run[0]: the searched pid.z.p is not a parameter of the toy")):
         load_spec(toy)
+
+
+def test_sensor_models_are_searched_by_dotted_key_and_their_rules_checked_first(tmp_path, capsys):
+    """The swarm's sonar models are parameters like any other; a value no trial could run is refused at once."""
+    base = """
+        scenario = "swarm"
+        [parameters]
+        sensors.preset = "mb1232"
+        [search]
+        sensors.side.noise_sigma = {uniform = [0, 0.2]}
+        sensors.side.cone_angle = {choice = [30, 60]}
+        SEARCH
+        [objective]
+        metric = "sse_end"
+        """
+    # min_range 0.3 passes with max_range 5 (one end of its range), so both ranges are the search's to try
+    ok = write(tmp_path, base.replace("SEARCH", "sensors.side.min_range = {uniform = [0.1, 0.3]}\n"
+                                                "        sensors.side.max_range = {uniform = [0.25, 5]}"))  # fmt: skip
+    spec = load_spec(ok)
+    tree = spec.parameters_for({"sensors.side.noise_sigma": 0.1, "sensors.side.cone_angle": 30})
+    assert tree["sensors.preset"] == "mb1232" and tree["sensors.side.cone_angle"] == 30
+    for search, message in [
+        ("sensors.bottom.cone_angle = {uniform = [10, 20]}", "search.sensors.bottom.cone_angle: sensors.bottom.cone_a"),
+        ("sensors.side.dropout = {uniform = [0, 1.5]}", "search.sensors.side.dropout: sensors.side.dropout = 1.5 mus"),
+    ]:
+        bad = write(tmp_path, base.replace("SEARCH", search), "bad.toml")
+        assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and message in err, err
+        assert not (tmp_path / "o").exists()
+    fixed = base.replace('sensors.preset = "mb1232"', 'sensors.preset = "mb1232"\nsensors.side.max_range = 0.25')
+    fixed_max = write(tmp_path, fixed.replace("SEARCH", "sensors.side.min_range = {uniform = [0.1, 0.3]}"), "max.toml")
+    with pytest.raises(FinkenError, match=re.escape("sensors.side.min_range = 0.3 must be less than max_range = 0.25")):
+        load_spec(fixed_max)

@@ -37,6 +37,7 @@ The file (``studies/`` has examples)::
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 import numbers
 import tomllib
@@ -222,6 +223,7 @@ def spec_from_dict(
                     params.check_leaf(cls.Parameters, key, value)
                 except FinkenError as error:
                     raise FinkenError(f"search.{dim.key}: {error}") from None
+    _check_rules(cls, fixed, dimensions)
 
     seed_table = _table(raw, "seeds")
     _only(seed_table, ("per_trial", "start", "held_out", "held_out_start"), "seeds")
@@ -294,6 +296,33 @@ def spec_from_dict(
         raw=raw,
         also_runs=also_runs,
     )
+
+
+def _check_rules(cls: type[Scenario], fixed: dict[str, Any], dimensions: tuple[Dimension, ...]) -> None:
+    """Every searched value must pass the rules between parameters (e.g. a sensor's min_range < max_range).
+
+    A value is refused only if no combination of the other dimensions' ends (up to 256 of
+    them) lets it pass: a value that works with some of them is the search's to try.
+    """
+    for dim in dimensions:
+        others = [d for d in dimensions if d is not dim]
+        for value in dim.values:
+            first: FinkenError | None = None
+            combos = itertools.islice(itertools.product(*(d.values for d in others)), 256)
+            for combo in itertools.chain([None], combos):
+                tree = dict(fixed)
+                for other, other_value in zip(others, combo or (), strict=False):
+                    tree.update(dict.fromkeys(other.keys, other_value))
+                tree.update(dict.fromkeys(dim.keys, value))
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        params.build(cls.Parameters, tree)
+                    break
+                except FinkenError as error:
+                    first = first or error
+            else:
+                raise FinkenError(f"search.{dim.key}: {first}")
 
 
 def metric_names(cls: type[Scenario], fixed: dict[str, Any], seed: int = 0) -> tuple[str, ...]:
