@@ -238,6 +238,7 @@ def plot_parameters(spec: StudySpec, records: list[dict[str, Any]], path: Path) 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     done = [r for r in records if r["state"] == "COMPLETE"]
     dims = spec.dimensions
@@ -255,8 +256,11 @@ def plot_parameters(spec: StudySpec, records: list[dict[str, Any]], path: Path) 
                 xs = [list(map(repr, dim.values)).index(repr(x)) for x in xs]
                 ax.set_xticks(range(len(dim.values)), [str(v) for v in dim.values])
             ax.scatter(xs, [r["objective"] for r in chosen], s=14, **style)
-        if dim.kind == "log_uniform":
+        if dim.kind == "log_uniform":  # plain numbers at the decades and between them, no crowded 4×10⁻¹ labels
             ax.set_xscale("log")
+            ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            ax.xaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
         ax.set_xlabel(dim.key + (f" (= {', '.join(dim.also)})" if dim.also else ""), fontsize=8)
         ax.set_ylabel(spec.objective.source, fontsize=8)
         ax.grid(alpha=0.3)
