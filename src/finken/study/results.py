@@ -224,13 +224,22 @@ def plot_history(spec: StudySpec, records: list[dict[str, Any]], path: Path) -> 
     if xs:
         ax.step(xs, ys, where="post", color="#d9480f", label="best so far")
     ax.set_xlabel("trial")
-    ax.set_ylabel(f"{spec.objective.source} (mean over {len(spec.seeds)} seeds)")
-    ax.set_title(f"study {spec.name}: objective over trials ({spec.objective.direction})")
+    ax.set_ylabel(f"{_label(spec)} (mean over {len(spec.seeds)} seeds)")
+    title = f"study {spec.name}: objective over trials ({spec.objective.direction})"
+    if _label(spec) != spec.objective.source:
+        title += f"\nobjective = {spec.objective.source}"
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     write_atomically(path, lambda p: fig.savefig(p, format="png"))
     plt.close(fig)
+
+
+def _label(spec: StudySpec) -> str:
+    """The objective's name for an axis: a long expression is "objective" (the title says which)."""
+    source = spec.objective.source
+    return source if len(source) <= 30 else "objective"
 
 
 def plot_parameters(spec: StudySpec, records: list[dict[str, Any]], path: Path) -> None:
@@ -262,7 +271,7 @@ def plot_parameters(spec: StudySpec, records: list[dict[str, Any]], path: Path) 
             ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
             ax.xaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
         ax.set_xlabel(dim.key + (f" (= {', '.join(dim.also)})" if dim.also else ""), fontsize=8)
-        ax.set_ylabel(spec.objective.source, fontsize=8)
+        ax.set_ylabel(_label(spec), fontsize=8)
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(dims) :]:
         ax.set_visible(False)
