@@ -63,6 +63,12 @@ def _study(args) -> dict:
     return study.run(seeds=args.seeds or study.SEEDS)
 
 
+def _vrep(args) -> dict:
+    from ..bench import vrep
+
+    return vrep.run(args.finkens or (4, 16, 64, 256), quick=args.quick)
+
+
 def _sensors(args) -> dict:
     from ..bench import sensors
 
@@ -100,6 +106,7 @@ BENCHMARKS = {
     "landscape": _landscape,
     "viewer": _viewer,
     "aggregation": _aggregation,
+    "vrep": _vrep,
     "sensors": _sensors,
     "floor": _floor,
     "heuristics": _heuristics,

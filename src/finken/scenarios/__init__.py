@@ -25,6 +25,8 @@ REGISTRY: dict[str, str] = {
     "swarm": "finken.scenarios.swarm:SwarmScenario",
     "landscape": "finken.scenarios.landscape:LandscapeScenario",
     "step-response": "finken.scenarios.step:StepResponseScenario",
+    "vrep": "finken.scenarios.vrep:VrepScenario",
+    "vrep-landscape": "finken.scenarios.vrep:VrepLandscapeScenario",
 }
 
 
