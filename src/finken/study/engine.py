@@ -242,8 +242,9 @@ class StudyRunner:
                     bar.update()
                     self._show_best(bar)
         except KeyboardInterrupt:
-            for ref, (trial, _dispatched) in inflight.items():
-                ray.cancel(ref, force=True)
+            # No ray.cancel: force-cancelling a task whose reply is on its way can abort Ray's core worker
+            # ("Tried to complete task that was not pending"); ray.shutdown() ends this job's tasks anyway.
+            for _ref, (trial, _dispatched) in inflight.items():
                 self._write(self._failure(trial.number, trial.params, "interrupted (Ctrl-C)", interrupted=True))
                 study.tell(trial, state=TrialState.FAIL)
                 study.enqueue_trial(trial.params, user_attrs={"retry_of": trial.number})
