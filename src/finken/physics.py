@@ -4,10 +4,20 @@ Finkens are free rigid bodies held in *slots*. The world is compiled for a capac
 of slots; a slot that holds no finken is *parked*: far below the floor, its collision
 sphere switched off, its weight carried by an applied force, so it never moves and
 never touches anything. Adding a finken fills a parked slot (no recompilation);
-only when the pool is full is the model rebuilt, with room to spare, and every
+only when the pool is full is the model rebuilt, half as big again, and every
 existing body's state (positions, velocities, solver warm start) copied over bit
-for bit. Rotor forces are written straight into ``qfrc_applied``: MuJoCo's site
+for bit. Pools above :data:`~finken.pool.CHECK_CAPACITY` slots are not compiled
+(MuJoCo's compiler is quadratic in the number of bodies: 36 s for 10,000) but
+written by a :class:`~finken.pool.PoolWriter`, byte for byte the same model in
+linear time. Rotor forces are written straight into ``qfrc_applied``: MuJoCo's site
 actuators cost far more with many finkens (docs/architecture.md).
+
+Before each step the finkens that cannot touch anything before it ends are left out
+of MuJoCo's collision detection (:mod:`finken.broadphase`): the same contacts, found
+in a fraction of the time. The model has no springs and no dampers, so MuJoCo is
+told to skip its passive forces (zero either way), and MuJoCo's profiling timers are
+off by default (:func:`mujoco_timers`): reading the clock some forty times a step
+costs about a quarter of a small world's step.
 
 Layout: every body has exactly one free joint, so ``qpos`` is (capacity, 7) —
 position, quaternion (w, x, y, z) — and ``qvel``/``qfrc_applied`` are (capacity, 6):
@@ -17,16 +27,24 @@ free joints). That is why body torques need no rotation while thrust does.
 
 from __future__ import annotations
 
+import ctypes
 import math
+from functools import partial
 
 import mujoco
+import numba
 import numpy as np
 
+from . import broadphase
 from .airframe import GRAVITY, Airframe
+from .errors import FinkenError
+from .pool import CHECK_CAPACITY, PoolWriter
 from .scene import Scene
 
 PARKING_DEPTH = -100.0
 PARKING_SPACING = 1.0
+#: MuJoCo's broad phase packs two body ids into one 32-bit int: at most 65,535 bodies.
+MAX_CAPACITY = 0xFFFF - 1
 
 
 def _num(*values: float) -> str:
@@ -37,32 +55,51 @@ def _num(*values: float) -> str:
 def _room_geoms(scene: Scene) -> str:
     lo, hi = scene.wall_boxes()
     walls = "\n".join(
-        f'<geom name="wall{k}" type="box" pos="{_num(*(low + high) / 2)}" size="{_num(*(high - low) / 2)}"/>'
-        for k, (low, high) in enumerate(zip(lo, hi, strict=True))
+        f'<geom type="box" pos="{_num(*(low + high) / 2)}" size="{_num(*(high - low) / 2)}"/>'
+        for low, high in zip(lo, hi, strict=True)
     )
     fx, fy = scene.floor_size
-    return f'<geom name="floor" type="plane" size="{_num(fx / 2, fy / 2, 0.1)}"/>\n{walls}'
+    return f'<geom type="plane" size="{_num(fx / 2, fy / 2, 0.1)}"/>\n{walls}'
 
 
-def build_model(scene: Scene, airframe: Airframe, physics_dt: float, capacity: int) -> mujoco.MjModel:
-    """Compile the room and ``capacity`` parked finken slots."""
+def arena_megabytes(capacity: int) -> int:
+    """MuJoCo's scratch memory for ``capacity`` slots, in MiB.
+
+    Every step MuJoCo's broad phase reserves an all-pairs list of nbody²/2 ints and
+    the sweep-and-prune another ncollide²/2 ints (ncollide: the finkens with collisions
+    on), so ~4·nbody² bytes at worst; contacts and constraint rows take ~20 kB per
+    slot. Untouched arena pages cost address space, not memory.
+    """
+    nbody = capacity + 1
+    return 16 + math.ceil(4 * nbody * nbody / 2**20) + capacity // 50
+
+
+def model_xml(scene: Scene, airframe: Airframe, physics_dt: float, capacity: int) -> str:
+    """MJCF of the room and ``capacity`` parked slots (no names: nothing looks them up)."""
     body = (
         f'<freejoint/><inertial pos="0 0 0" mass="{_num(airframe.mass)}" diaginertia="{_num(*airframe.inertia)}"/>'
         f'<geom type="sphere" size="{_num(airframe.collision_radius)}" contype="0" conaffinity="0"/></body>'
     )
-    bodies = "\n".join(f'<body name="slot{k}" pos="{_num(*parking_position(k))}">{body}' for k in range(capacity))
-    # Broad phase needs O(ngeom²) bytes of scratch memory; give MuJoCo room for it.
-    ngeom = capacity + 5
-    memory_mb = 16 + math.ceil(3 * ngeom * ngeom / 2**20) + capacity // 50
-    xml = f"""<mujoco model="finken">
-  <size memory="{memory_mb}M"/>
-  <option timestep="{_num(physics_dt)}" gravity="0 0 {_num(-GRAVITY)}" integrator="Euler"/>
+    bodies = "\n".join(f'<body pos="{_num(*parking_position(k))}">{body}' for k in range(capacity))
+    return f"""<mujoco model="finken">
+  <size memory="{arena_megabytes(capacity)}M"/>
+  <option timestep="{_num(physics_dt)}" gravity="0 0 {_num(-GRAVITY)}" integrator="Euler">
+    <flag spring="disable" damper="disable"/>
+  </option>
   <worldbody>
 {_room_geoms(scene)}
 {bodies}
   </worldbody>
 </mujoco>"""
-    return mujoco.MjModel.from_xml_string(xml)
+
+
+def build_model(scene: Scene, airframe: Airframe, physics_dt: float, capacity: int) -> mujoco.MjModel:
+    """Compile the room and ``capacity`` parked finken slots with MuJoCo's compiler.
+
+    O(capacity²): see :mod:`finken.pool` for the linear-time way that
+    :class:`PhysicsWorld` takes for large pools.
+    """
+    return mujoco.MjModel.from_xml_string(model_xml(scene, airframe, physics_dt, capacity))
 
 
 def parking_position(slot: int) -> np.ndarray:
@@ -71,14 +108,66 @@ def parking_position(slot: int) -> np.ndarray:
     return np.array([(slot % side) * PARKING_SPACING, (slot // side) * PARKING_SPACING, PARKING_DEPTH])
 
 
+def parking_positions(slots: np.ndarray) -> np.ndarray:
+    """:func:`parking_position` of many slots, (n, 3)."""
+    slots = np.asarray(slots)
+    side = 64
+    return np.column_stack(
+        [(slots % side) * PARKING_SPACING, (slots // side) * PARKING_SPACING, np.full(len(slots), PARKING_DEPTH)]
+    )
+
+
+@numba.cfunc("float64()", cache=True)
+def _no_time():  # pragma: no cover - compiled
+    return 0.0
+
+
+_NO_TIME = ctypes.CFUNCTYPE(ctypes.c_double)(_no_time.address)
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+#: The warnings with which MuJoCo resets an unstable state (mj_checkPos/Vel/Acc).
+_RESETS = [
+    int(w)
+    for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+]
+_timers_chosen = False
+
+
+def mujoco_timers(enabled: bool) -> None:
+    """Let MuJoCo time its pipeline (``mjData.timer``) or not, for the whole process.
+
+    finken turns the timers off when its first world is built, unless this was called
+    before: they only serve MuJoCo's profiler. Off, MuJoCo's time callback returns 0.
+    """
+    global _timers_chosen
+    _timers_chosen = True
+    mujoco.set_mjcb_time(None if enabled else _NO_TIME)
+
+
 class PhysicsWorld:
-    """The MuJoCo model and data, with views of the per-slot state."""
+    """The MuJoCo model and data, with views of the per-slot state.
+
+    ``cull`` (default True) leaves finkens that cannot touch anything during a step out
+    of MuJoCo's collision detection (:mod:`finken.broadphase`; the same trajectories);
+    ``threads`` > 1 runs that test on several threads.
+    """
 
     def __init__(self, scene: Scene, airframe: Airframe, physics_dt: float, capacity: int = 0) -> None:
+        if not _timers_chosen:
+            mujoco_timers(False)
         self.scene = scene
         self.airframe = airframe
         self.physics_dt = physics_dt
+        self.cull = True
+        self.threads = 1
+        self.colliding = 0  # finkens left in MuJoCo's collision detection at the last step
         self.active = np.zeros(0, dtype=bool)
+        self._active_count = 0
+        self._writer: PoolWriter | None = None
+        lo, hi = scene.wall_boxes()
+        inner = scene.inner_half_extent
+        room = [lo[:, 0].min(), lo[:, 1].min(), hi[:, 0].max(), hi[:, 1].max(), inner[0], inner[1], hi[:, 2].min()]
+        self._walls = (np.ascontiguousarray(lo), np.ascontiguousarray(hi), np.array(room, dtype=float))
+        self._cull_params: dict[int, np.ndarray] = {}
         self._compile(capacity)
 
     # ------------------------------------------------------------------ layout
@@ -86,8 +175,25 @@ class PhysicsWorld:
     def capacity(self) -> int:
         return len(self.active)
 
+    @property
+    def active_count(self) -> int:
+        """Slots holding a finken."""
+        return self._active_count
+
+    def _build(self, capacity: int) -> mujoco.MjModel:
+        """The model of ``capacity`` slots: compiled if small, else written (same bytes)."""
+        if capacity > CHECK_CAPACITY:
+            if self._writer is None:
+                xml_of = partial(model_xml, self.scene, self.airframe, self.physics_dt)
+                self._writer = PoolWriter(xml_of, parking_positions, lambda n: arena_megabytes(n) * 2**20)
+            if self._writer.valid:
+                return self._writer.model(capacity)
+        return build_model(self.scene, self.airframe, self.physics_dt, capacity)
+
     def _compile(self, capacity: int) -> None:
-        model = build_model(self.scene, self.airframe, self.physics_dt, capacity)
+        if capacity > MAX_CAPACITY:
+            raise FinkenError(f"{capacity} finkens are more than MuJoCo can hold in one world ({MAX_CAPACITY})")
+        model = self._build(capacity)
         data = mujoco.MjData(model)
         old = getattr(self, "data", None)
         n_old = self.capacity
@@ -102,6 +208,14 @@ class PhysicsWorld:
         self.qvel = data.qvel.reshape(capacity, 6)
         self.qfrc = data.qfrc_applied.reshape(capacity, 6)
         self.geom_of_slot = np.arange(capacity) + model.ngeom - capacity
+        self._saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+        self._switches = broadphase.CollisionSwitches(
+            model.geom_contype,
+            model.geom_conaffinity,
+            model.body_contype,
+            model.body_conaffinity,
+            model.ngeom - capacity,
+        )
         grow = capacity - n_old
         self.active = np.concatenate([self.active, np.zeros(grow, dtype=bool)])
         self._set_collisions(np.flatnonzero(self.active), True)
@@ -117,7 +231,7 @@ class PhysicsWorld:
         free = np.flatnonzero(~self.active)
         if len(free) < count:
             needed = self.capacity + count - len(free)
-            self.reserve(max(needed, int(self.capacity * 1.5), 4))
+            self.reserve(max(needed, min(int(self.capacity * 1.5), MAX_CAPACITY), 4))
             free = np.flatnonzero(~self.active)
         return free[:count]
 
@@ -136,15 +250,17 @@ class PhysicsWorld:
         self.qvel[slots] = 0.0
         self.data.qacc_warmstart.reshape(-1, 6)[slots] = 0.0
         self.active[slots] = True
+        self._active_count = int(np.count_nonzero(self.active))
         self._set_collisions(slots, True)
 
     def park(self, slots: np.ndarray) -> None:
-        for slot in np.atleast_1d(slots):
-            self.qpos[slot, :3] = parking_position(int(slot))
+        slots = np.atleast_1d(slots)
+        self.qpos[slots, :3] = parking_positions(slots)
         self.qpos[slots, 3:] = (1.0, 0.0, 0.0, 0.0)
         self.qvel[slots] = 0.0
         self.data.qacc_warmstart.reshape(-1, 6)[slots] = 0.0
         self.active[slots] = False
+        self._active_count = int(np.count_nonzero(self.active))
         self._set_collisions(slots, False)
 
     # ------------------------------------------------------------------ step
@@ -157,7 +273,48 @@ class PhysicsWorld:
         normal flight and the drag's time constant is ~2 s, so holding them is
         accurate, and MuJoCo runs all substeps in one call.
         """
-        mujoco.mj_step(self.model, self.data, nstep=substeps)
+        model, data = self.model, self.data
+        params = self._params(substeps)
+        culled = False
+        if self.cull:
+            lo, hi, room = self._walls
+            self.colliding = broadphase.update(
+                self._switches, self.qpos, self.qvel, self.qfrc, self.active, lo, hi, room, params, self.threads
+            )
+            culled = self.colliding < self._active_count
+        if culled:  # kept in case MuJoCo resets itself mid-step (below)
+            mujoco.mj_getState(model, data, self._saved, _STATE)
+        mujoco.mj_step(model, data, substeps)
+        if culled and data.time <= params[6]:
+            # MuJoCo may have found the state unstable and reset it to the model's initial
+            # state in the middle of the step (its clock restarts at 0, so it now reads at
+            # most one step's time; or this is the first step), where finkens switched off
+            # might touch something: the step again from where it began, everyone switched on.
+            mujoco.mj_setState(model, data, self._saved, _STATE)
+            self._set_collisions(np.flatnonzero(self.active), True)
+            self.colliding = self._active_count
+            mujoco.mj_step(model, data, substeps)
+
+    def _params(self, substeps: int) -> np.ndarray:
+        """What :func:`finken.broadphase.update` needs to know about a step of ``substeps``."""
+        params = self._cull_params.get(substeps)
+        if params is None:
+            h = self.physics_dt
+            horizon = substeps * h
+            gravity = float(self.model.opt.gravity[2])
+            params = np.array(
+                [
+                    self.airframe.mass,
+                    gravity,
+                    self.airframe.collision_radius,
+                    horizon,
+                    horizon * (horizon + h) / 2,
+                    0.0,  # the floor's height
+                    horizon * (1 + 1e-9),  # the longest a clock restarted within the step can read
+                ]
+            )
+            self._cull_params[substeps] = params
+        return params
 
     @property
     def time(self) -> float:

@@ -20,6 +20,12 @@ def register(subparsers) -> None:
         help="seeds per case for 'landscape' (default 50), 'aggregation' and 'sonar' (20), 'floor' and "
         "'heuristics' (5); per trial for 'study' (5)",
     )
+    parser.add_argument(
+        "--baseline",
+        metavar="DIR",
+        default=None,
+        help="for 'scale': also measure the code in DIR (another checkout's src) against this one, interleaved",
+    )
     parser.add_argument("--plot", metavar="FILE", default=None, help="'floor': also draw its figure to FILE (PNG)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     parser.set_defaults(func=run_benchmark)
@@ -61,6 +67,16 @@ def _study(args) -> dict:
     if args.quick:
         return study.run(trials=12, seeds=3, duration=30.0)
     return study.run(seeds=args.seeds or study.SEEDS)
+
+
+def _scale(args) -> dict:
+    from pathlib import Path
+
+    from ..bench import scale
+
+    if args.baseline is not None and not (Path(args.baseline) / "finken" / "__init__.py").is_file():
+        raise FinkenError(f"--baseline {args.baseline}: no finken package there (give a checkout's src directory)")
+    return scale.run(args.finkens or (1000, 3000, 10000, 30000), quick=args.quick, baseline_source=args.baseline)
 
 
 def _vrep(args) -> dict:
@@ -106,6 +122,7 @@ BENCHMARKS = {
     "landscape": _landscape,
     "viewer": _viewer,
     "aggregation": _aggregation,
+    "scale": _scale,
     "vrep": _vrep,
     "sensors": _sensors,
     "floor": _floor,
