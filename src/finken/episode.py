@@ -21,6 +21,7 @@ is the whole loop in one call.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -28,6 +29,7 @@ from dataclasses import dataclass
 from os import PathLike
 from typing import Any
 
+from .checks import real
 from .errors import FinkenError
 from .metrics import ContactEvents, ContactTracker, MetricLog
 from .parameters import to_dict
@@ -76,11 +78,14 @@ class Episode:
         self._after_step = after_step if after_step is not None else scenario.after_step
         self.total_steps: int | None = None
         if duration is not None:
+            duration = real("duration", duration, low=0, above=True, high=None, why="simulated seconds")
             self.total_steps = int(round(duration / sim.control_dt))
             if self.total_steps < 1:
                 raise FinkenError(f"--duration {duration:g} is shorter than one control step ({sim.control_dt:g} s)")
+            _check_memory(duration, self.total_steps, 1)
         self.duration = duration
-        self.log = MetricLog(capacity=self.total_steps or 1024)
+        # Grown as the run goes (a long run is not paid for up front).
+        self.log = MetricLog(capacity=min(self.total_steps or 1024, PREALLOCATED_STEPS))
         self.contacts = ContactTracker(sim.airframe.collision_radius)
         self.events: ContactEvents | None = None
         self.acted: Acted | None = None
@@ -89,8 +94,10 @@ class Episode:
         self.added = 0  # finkens added while running (a schedule, SPACE)
         self.notes: list[str] = []  # what the user should be told at the end
         self.interrupted = False
+        self.error: FinkenError | None = None  # what stopped the run, if an error did (run() re-raises it)
         self.wall_time = 0.0
         self._pending_adds = 0
+        self._stop = False
         self._finished = False
         scenario.begin(self)
         self.recorder = None
@@ -124,6 +131,8 @@ class Episode:
         self.events = self.contacts.update(sim.contacts(), state.ids, state.positions)
         row = self.scenario.metrics(self)
         self.log.append(row)
+        if len(self.log) == 1 and self.total_steps is not None:
+            _check_memory(self.duration, self.total_steps, len(row))
         self.latest = row
         self._after_step(self)
         while self._pending_adds:
@@ -152,8 +161,13 @@ class Episode:
         return self._pending_adds
 
     # -------------------------------------------------------------------- run
-    def run(self, progress: bool = False) -> Episode:
-        """Step until the duration or a stop condition; Ctrl-C stops early (``interrupted``)."""
+    def run(self, progress: bool = False, on_step: Callable[[Episode], None] | None = None) -> Episode:
+        """Step until the duration or a stop condition; Ctrl-C stops early (``interrupted``).
+
+        A FinkenError in a step (e.g. non-finite commands) is kept in :attr:`error` and
+        raised again: what was simulated up to it is still in the log and the recording.
+        ``on_step`` is called after every step (between two steps: e.g. a checkpoint).
+        """
         if self.total_steps is None:
             raise FinkenError("an episode without a duration runs only in the live view; give a duration")
         from tqdm import tqdm
@@ -171,30 +185,94 @@ class Episode:
         start = time.perf_counter()
         try:
             while not self.finished:
+                if self._stop:
+                    self.interrupted = True
+                    break
                 row = self.step()
+                if on_step is not None:
+                    on_step(self)
                 bar.update()
                 if self.steps % 20 == 1:
                     shown = {name: f"{row[name]:.2f}" for name in series[:2] if name in row}
                     bar.set_postfix(t=f"{self.sim.time:.0f}s", finkens=self.sim.finken_count, **shown, refresh=False)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # possibly in the middle of a step
             self.interrupted = True
+            self._stop = False
+        except FinkenError as error:
+            self.error = error
+            raise
         finally:
             bar.close()
             self.wall_time += time.perf_counter() - start
         return self
 
+    @property
+    def status(self) -> str:
+        """``complete``, ``interrupted`` (Ctrl-C, SIGTERM) or ``failed`` (an error stopped it)."""
+        return "failed" if self.error is not None else "interrupted" if self.interrupted else "complete"
+
+    # ------------------------------------------------------------ checkpoints
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but the recorder (an open file): :mod:`finken.checkpoint` reopens it."""
+        state = dict(self.__dict__)
+        state["recorder"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A loaded episode goes on: not interrupted, no error, no stop asked for."""
+        self.__dict__.update(state)
+        self.interrupted, self.error, self._stop = False, None, False
+
+    def reopen_recording(self, path: str | PathLike[str]) -> None:
+        """Continue the recording at ``path`` (closed or cut short) from this episode's step."""
+        scenario = self.scenario
+        self.recorder = Recorder(
+            path, self.sim, to_dict(scenario.parameters), scenario.name, reference=scenario.reference, resume=True
+        )
+
+    @property
+    def stopped_between_steps(self) -> bool:
+        """:meth:`run` ended at a :meth:`stop`, after a whole step (a checkpoint of it resumes exactly)."""
+        return self.interrupted and self._stop
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to stop after the step under way, as interrupted (SIGTERM; any thread)."""
+        self._stop = True
+
     def close(self) -> None:
-        """End the episode: the scenario's :meth:`~finken.scenario.Scenario.finish` (once), then the recording."""
+        """End the episode: the scenario's :meth:`~finken.scenario.Scenario.finish` (once), then the recording,
+        with the run's :attr:`status`."""
         try:
             if not self._finished:
                 self._finished = True
                 self.scenario.finish(self)
         finally:
             if self.recorder is not None:
-                self.recorder.close(interrupted=self.interrupted)
+                self.recorder.close(status=self.status)
 
     def summary(self) -> dict[str, Any]:
         return self.scenario.summary(self)
+
+
+#: Steps of the metric log allocated at the start; it doubles when full.
+PREALLOCATED_STEPS = 1 << 16
+
+
+def _machine_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not on every system
+        return None
+
+
+def _check_memory(duration: float, steps: int, columns: int) -> None:
+    """A FinkenError if the metric log of ``steps`` rows of ``columns`` floats cannot fit in this machine."""
+    needed, memory = 8 * steps * columns, _machine_memory()
+    if memory is not None and needed > memory:
+        raise FinkenError(
+            f"duration = {duration:g} s is {steps} control steps; its metric log alone needs "
+            f"{needed / 2**30:,.0f} GiB, more than this machine's memory ({memory / 2**30:,.1f} GiB)"
+        )
 
 
 def run_episode(scenario: Scenario, seed: int = 0, duration: float | None = None, **options: Any) -> Episode:

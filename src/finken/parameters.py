@@ -32,6 +32,7 @@ from functools import cache
 from os import PathLike
 from typing import Any, ClassVar
 
+from .checks import INT64_MAX, MAGNITUDE, show
 from .errors import FinkenError
 
 __all__ = [
@@ -130,7 +131,7 @@ def load(cls: type[Parameters], path: str | PathLike[str], *, base: Parameters |
             data = tomllib.load(file)
     except OSError as error:
         raise FinkenError(f"cannot read {cls.what} file {path}: {error.strerror or error}") from error
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+    except (ValueError, UnicodeDecodeError) as error:  # TOMLDecodeError, or an integer of > 4300 digits
         raise FinkenError(f"{cls.what} file {path} is not valid TOML: {error}") from error
     try:
         return build(cls, data, base=base)
@@ -305,6 +306,11 @@ def _as_float(value: Any, key: str, rules: Leaf) -> float:
         raise FinkenError(f"{key} = {format_value(value)} {bound}")
     if rules.maximum is not None and value > rules.maximum:
         raise FinkenError(f"{key} = {format_value(value)} must be at most {format_value(float(rules.maximum))}")
+    if abs(value) > MAGNITUDE:
+        raise FinkenError(
+            f"{key} = {format_value(value)} must be at most {MAGNITUDE:g} in magnitude "
+            "(no quantity of an indoor swarm is larger; such values only overflow the simulation)"
+        )
     return value
 
 
@@ -325,6 +331,8 @@ def _as_int(value: Any, key: str, rules: Leaf) -> int:
     value = int(value)
     if (low is not None and value < low) or (high is not None and value > high):
         raise FinkenError(message)
+    if not -INT64_MAX - 1 <= value <= INT64_MAX:
+        raise FinkenError(f"{key} = {format_value(value)} must be at most {INT64_MAX} in magnitude (an int64)")
     return value
 
 
@@ -388,4 +396,4 @@ def format_value(value: Any) -> str:
     """Numbers as a user writes them (1 rather than 1.0, nan); anything else as its repr."""
     if isinstance(value, float):
         return str(int(value)) if value.is_integer() and abs(value) < 1e15 else str(value)
-    return repr(value)
+    return show(value)  # repr, shortened: an integer of thousands of digits has none, a long text is cut

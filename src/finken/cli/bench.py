@@ -69,6 +69,12 @@ def _study(args) -> dict:
     return study.run(seeds=args.seeds or study.SEEDS)
 
 
+def _envs(args) -> dict:
+    from ..bench import envs
+
+    return envs.run(quick=args.quick)
+
+
 def _scale(args) -> dict:
     from pathlib import Path
 
@@ -115,13 +121,27 @@ def _viewer(args) -> dict:
     return viewer.run(args.finkens or (100, 1000), quick=args.quick)
 
 
+def _flood(args) -> dict:
+    from ..bench import flood
+
+    return flood.run(args.finkens or (100,), quick=args.quick)
+
+
+def _recording(args) -> dict:
+    from ..bench import recording
+
+    return recording.run(args.finkens or (4, 100), quick=args.quick)
+
+
 BENCHMARKS = {
     "core": _core,
     "peers": _peers,
     "swarm": _swarm,
     "landscape": _landscape,
     "viewer": _viewer,
+    "flood": _flood,
     "aggregation": _aggregation,
+    "envs": _envs,
     "scale": _scale,
     "vrep": _vrep,
     "sensors": _sensors,
@@ -129,6 +149,7 @@ BENCHMARKS = {
     "heuristics": _heuristics,
     "sonar": _sonar,
     "study": _study,
+    "recording": _recording,
 }
 
 
