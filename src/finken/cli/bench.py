@@ -18,7 +18,7 @@ def register(subparsers) -> None:
         type=whole_number(1),
         default=None,
         help="seeds per case for 'landscape' (default 50), 'aggregation' and 'sonar' (20), 'floor' and "
-        "'heuristics' (5)",
+        "'heuristics' (5); per trial for 'study' (5)",
     )
     parser.add_argument(
         "--baseline",
@@ -59,6 +59,14 @@ def _aggregation(args) -> dict:
     from ..bench import aggregation
 
     return aggregation.run(seeds=args.seeds or 20, duration=30.0 if args.quick else 120.0)
+
+
+def _study(args) -> dict:
+    from ..bench import study
+
+    if args.quick:
+        return study.run(trials=12, seeds=3, duration=30.0)
+    return study.run(seeds=args.seeds or study.SEEDS)
 
 
 def _envs(args) -> dict:
@@ -140,6 +148,7 @@ BENCHMARKS = {
     "floor": _floor,
     "heuristics": _heuristics,
     "sonar": _sonar,
+    "study": _study,
     "recording": _recording,
 }
 
