@@ -59,6 +59,7 @@ except ImportError:  # pragma: no cover - the test extra installs it
 _need(sync_playwright is not None, "playwright is not installed (pip install -e '.[test]')")
 viser = pytest.importorskip("viser")
 
+from finken.bench.viewer import CAMERA  # noqa: E402
 from finken.viewer.server import LiveView  # noqa: E402
 
 
@@ -187,18 +188,6 @@ def test_hostile_messages_are_ignored_and_the_simulation_goes_on(live, caplog):
     runner, view = live
     a_uuid = view._sliders["attraction_repulsion.a"]._impl.uuid
     protocol = f"viser-v{viser.__version__}"
-    camera = {
-        "type": "ViewerCameraMessage",
-        "wxyz": [1.0, 0.0, 0.0, 0.0],
-        "position": [0.0, -10.0, 8.0],
-        "fov": 1.0,
-        "near": 0.01,
-        "far": 1000.0,
-        "image_height": 600,
-        "image_width": 800,
-        "look_at": [0.0, 0.0, 0.0],
-        "up_direction": [0.0, 0.0, 1.0],
-    }
     bad = [
         {"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"value": float("nan")}},
         {"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"value": 1e308}},
@@ -212,7 +201,7 @@ def test_hostile_messages_are_ignored_and_the_simulation_goes_on(live, caplog):
         {"no": "type"},
     ]
     with connect(view.url.replace("http", "ws"), subprotocols=[protocol], open_timeout=10) as ws:
-        ws.send(msgspec.msgpack.encode(camera))  # viser counts a browser as connected from its first camera message
+        ws.send(msgspec.msgpack.encode(CAMERA))  # viser counts a browser as connected from its first camera message
         for message in bad:
             ws.send(msgspec.msgpack.encode(message))
         time.sleep(0.5)
@@ -238,7 +227,7 @@ def test_hostile_messages_are_ignored_and_the_simulation_goes_on(live, caplog):
     assert view._sliders["attraction_repulsion.a"].value == 1.0  # the refused 4.5 was written back
     # The slider still works for a well-formed message.
     with connect(view.url.replace("http", "ws"), subprotocols=[protocol], open_timeout=10) as ws:
-        ws.send(msgspec.msgpack.encode(camera))
+        ws.send(msgspec.msgpack.encode(CAMERA))
         ws.send(msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": a_uuid, "updates": {"value": 2.0}}))
         wait_for(lambda: runner.controller.config.attraction_repulsion.a == 2.0, what="a = 2 from a good message")
     assert view._sliders["attraction_repulsion.a"].value == 2.0

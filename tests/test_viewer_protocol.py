@@ -22,21 +22,10 @@ msgspec = pytest.importorskip("msgspec")
 from websockets.exceptions import ConnectionClosed  # noqa: E402
 from websockets.sync.client import connect  # noqa: E402
 
+from finken.bench.viewer import CAMERA  # noqa: E402
+
 #: viser warns when a hostile message's field does not match its annotation; the guard then drops it.
 pytestmark = pytest.mark.filterwarnings("ignore:.*does not match annotation:UserWarning")
-
-CAMERA = {
-    "type": "ViewerCameraMessage",
-    "wxyz": [1.0, 0.0, 0.0, 0.0],
-    "position": [0.0, -10.0, 8.0],
-    "fov": 1.0,
-    "near": 0.01,
-    "far": 1000.0,
-    "image_height": 600,
-    "image_width": 800,
-    "look_at": [0.0, 0.0, 0.0],
-    "up_direction": [0.0, 0.0, 1.0],
-}
 
 
 class RawBrowser:

@@ -32,21 +32,9 @@ from typing import Any
 
 from ..episode import Episode
 from ..viewer.loop import SimulationRunner
-from .viewer import GridSwarm, _rtf, _thread_cpu, _viser_thread
+from .viewer import CAMERA, GridSwarm, _rtf, _thread_cpu, _viser_thread
 
 KINDS = ("unlisted", "camera", "values", "clicks")
-CAMERA = {
-    "type": "ViewerCameraMessage",
-    "wxyz": [1.0, 0.0, 0.0, 0.0],
-    "position": [0.0, -20.0, 15.0],
-    "fov": 1.0,
-    "near": 0.01,
-    "far": 1000.0,
-    "image_height": 720,
-    "image_width": 1280,
-    "look_at": [0.0, 0.0, 0.0],
-    "up_direction": [0.0, 0.0, 1.0],
-}
 
 
 class _Flood:

@@ -162,28 +162,31 @@ def _finken_update(payload: bytes) -> bool:
     return False
 
 
+#: The first message a browser sends: viser counts a client as connected from it.
+CAMERA = {
+    "type": "ViewerCameraMessage",
+    "wxyz": [1.0, 0.0, 0.0, 0.0],
+    "position": [0.0, -20.0, 15.0],
+    "fov": 1.0,
+    "near": 0.01,
+    "far": 1000.0,
+    "image_height": 720,
+    "image_width": 1280,
+    "look_at": [0.0, 0.0, 0.0],
+    "up_direction": [0.0, 0.0, 1.0],
+}
+
+
 def _websocket_client(url: str, seconds: float) -> dict:
     import msgspec
     import viser
     from websockets.sync.client import connect
 
-    camera = {
-        "type": "ViewerCameraMessage",
-        "wxyz": [1.0, 0.0, 0.0, 0.0],
-        "position": [0.0, -20.0, 15.0],
-        "fov": 1.0,
-        "near": 0.01,
-        "far": 1000.0,
-        "image_height": 720,
-        "image_width": 1280,
-        "look_at": [0.0, 0.0, 0.0],
-        "up_direction": [0.0, 0.0, 1.0],
-    }
     frames = updates = size = 0
     with connect(
         url.replace("http", "ws"), subprotocols=[f"viser-v{viser.__version__}"], max_size=2**26, open_timeout=20
     ) as ws:
-        ws.send(msgspec.msgpack.encode(camera))
+        ws.send(msgspec.msgpack.encode(CAMERA))
         end = time.monotonic() + 1.5
         while time.monotonic() < end:  # the backlog: scene and GUI
             ws.recv(timeout=5)
