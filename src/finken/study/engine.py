@@ -73,6 +73,9 @@ class Cluster:
 def connect(address: str | None, cpus: int | None) -> Cluster:
     """Ray on this machine (``cpus`` of its cores) unless an address (or ``RAY_ADDRESS``) names a cluster."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    # Ray runs its workers at nice 15 to keep itself responsive; a study's workers do all the
+    # work while the driver waits, and at 15 each lost 5-50 % to Ray's own processes.
+    os.environ.setdefault("RAY_worker_niceness", "0")
     address = address or os.environ.get("RAY_ADDRESS") or None
     options: dict[str, Any] = {"log_to_driver": False, "logging_level": "ERROR"}
     try:
