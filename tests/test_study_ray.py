@@ -91,6 +91,8 @@ def test_a_tiny_study_end_to_end(tmp_path):
         assert r["feasible"] == (r["params"]["x"] < 0.8)  # the companion's loss (mode c adds 1) is always ≥ 1
         assert r["mean"]["again.loss"] == pytest.approx(expected + 1 - 0.001)  # its one seed, 0
         assert r["node_id"] and r["pid"] > 0
+        # its time on the worker: its episodes and a little more, never its wait in the queue
+        assert r["sim_wall_s"] <= r["wall_s"] <= r["finished"] - r["dispatched"]
     best = min((r for r in complete if r["feasible"]), key=lambda r: r["objective"])
 
     import pandas as pd
@@ -324,8 +326,8 @@ def test_a_grid_runs_every_point_once_and_a_time_budget_stops_a_study(tmp_path):
     assert run.returncode == 0, run.stderr
     rows = records(tmp_path / "out" / "study-timed")
     assert 1 <= len(rows) <= 16  # about 4 s of 0.5 s trials (the first one starts the worker), not 500
-    last_asked = max(r["finished"] - r["wall_s"] for r in rows)
-    first_asked = min(r["finished"] - r["wall_s"] for r in rows)
+    last_asked = max(r["dispatched"] for r in rows)
+    first_asked = min(r["dispatched"] for r in rows)
     assert last_asked - first_asked < 4.0  # no trial was asked for after the time was up
 
 

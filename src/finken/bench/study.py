@@ -2,24 +2,30 @@
 
 One small study — by default 40 trials × 5 seeds of a 60 s four-finken swarm scene,
 parameters drawn by Optuna's random sampler (seed 0), so every mode runs the same
-episodes — run in one process, one after the other:
+episodes, each with its summary (the metrics a study needs) — run in one process:
 
 * ``plain``: a serial loop of :func:`finken.episode.run_episode` in this process;
 * ``study_1cpu`` / ``study_2cpu``: through the study tool (Optuna ask-and-tell, Ray
   tasks, results written as trials finish) on a local Ray with 1 and 2 CPUs;
+* ``two_processes``: the machine's own ceiling for (c) — the plain loop's trials split
+  over two independent processes, no engine at all;
 * ``tune_1cpu``: the same trials through Ray Tune's trial runner (``reuse_actors=True``,
   the planned points as a grid), the alternative the tool was measured against — only
   where ``ray[tune]`` is installed.
 
-For each: the wall time of the trials (first dispatch to last result), end to end (with
-Ray's start and stop), trials per minute, and the engine's overhead per trial (a trial's
-wall time minus the simulation time its episodes took). The machine's load average is
-recorded with every figure: the 2-CPU speed-up needs the second core free.
+The modes take turns for ``rounds`` rounds and the ratios use each mode's fastest
+round (as ``timeit`` does): a shared or virtual machine's speed moves by tens of per
+cent from minute to minute, and the best round is the one least disturbed. For each:
+the wall time of the trials (first start to last result), end to end (with Ray's start
+and stop), trials per minute, and the engine's overhead per trial (the slots' time over
+the trials' wall minus the simulation their episodes did, per trial). The load average
+is recorded with every figure.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 import statistics
 import tempfile
@@ -65,20 +71,51 @@ def _planned(spec) -> list[dict[str, Any]]:
     return [study.ask(_distributions(spec)).params for _ in range(spec.trials)]
 
 
+def _episodes(trees: list[dict[str, Any]], seeds: tuple[int, ...], duration: float) -> float:
+    """Every trial's episodes with their summaries, one after the other; the simulation time."""
+    simulation = 0.0
+    for tree in trees:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            scenario = SwarmScenario(tree)
+        for seed in seeds:
+            t = time.perf_counter()
+            episode = run_episode(scenario, seed, duration=duration)
+            simulation += time.perf_counter() - t
+            episode.summary()  # as a study does for every seed, outside its simulation time
+    return simulation
+
+
 def _plain(spec, planned) -> dict[str, Any]:
     """(a) the episodes of every trial, one after the other, in this process."""
     load = _load()
     start = time.perf_counter()
-    sims = []
-    for values in planned:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            scenario = SwarmScenario(spec.parameters_for(values))
-        for seed in spec.seeds:
-            t = time.perf_counter()
-            run_episode(scenario, seed, duration=spec.duration)
-            sims.append(time.perf_counter() - t)
+    simulation = _episodes([spec.parameters_for(v) for v in planned], spec.seeds, spec.duration)
     wall = time.perf_counter() - start
+    return {"wall_s": round(wall, 2), "trials_per_min": round(60 * spec.trials / wall, 2),
+            "simulation_s": round(simulation, 2), "load_before": load, "load_after": _load()}  # fmt: skip
+
+
+def _warm(_: int = 0) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run_episode(SwarmScenario(finkens=4), 0, duration=1.0)
+
+
+def _two_processes(spec, planned) -> dict[str, Any]:
+    """The ceiling for (c): the plain loop's trials over two warmed processes, no engine."""
+    trees = [spec.parameters_for(v) for v in planned]
+    halves = [trees[0::2], trees[1::2]]
+    load = _load()
+    pool = multiprocessing.get_context("spawn").Pool(2, initializer=_warm)
+    try:
+        pool.map(_warm, range(2))  # both processes started and warmed before the clock starts
+        start = time.perf_counter()
+        sims = pool.starmap(_episodes, [(half, spec.seeds, spec.duration) for half in halves])
+        wall = time.perf_counter() - start
+    finally:
+        pool.close()  # closed and joined, not terminated: nothing left for the resource tracker
+        pool.join()
     return {"wall_s": round(wall, 2), "trials_per_min": round(60 * spec.trials / wall, 2),
             "simulation_s": round(sum(sims), 2), "load_before": load, "load_after": _load()}  # fmt: skip
 
@@ -101,10 +138,8 @@ def _tool(spec, cpus: int, planned) -> dict[str, Any]:
     ray.shutdown()
     end = time.perf_counter()
     assert [r["params"] for r in sorted(records, key=lambda r: r["number"])] == planned, "the same trials as (a)"
-    first = min(r["finished"] - r["wall_s"] for r in records)
-    last = max(r["finished"] for r in records)
-    loop = last - first
-    overhead = [r["wall_s"] - r["sim_wall_s"] for r in records]
+    loop = max(r["finished"] for r in records) - min(r["started"] for r in records)
+    in_worker = [r["wall_s"] - r["sim_wall_s"] for r in records]
     simulation = sum(r["sim_wall_s"] for r in records)
     return {
         "cpus": cpus,
@@ -115,8 +150,11 @@ def _tool(spec, cpus: int, planned) -> dict[str, Any]:
         "trials_per_min": round(60 * len(records) / loop, 2),
         "simulation_s": round(simulation, 2),
         "overhead_per_trial_s": {
-            "median": round(statistics.median(overhead), 4),
-            "mean": round(statistics.fmean(overhead), 4),
+            # on the worker: the trial's time minus its episodes' (scenario, summaries, the task itself)
+            "in_worker_median": round(statistics.median(in_worker), 4),
+            "in_worker_mean": round(statistics.fmean(in_worker), 4),
+            # all of it: the slots' time over the trials' wall not spent simulating, per trial
+            "all": round((cpus * loop - simulation) / len(records), 4),
         },
         "slot_efficiency": round(simulation / (cpus * loop), 3),
         "nodes": len({r["node_id"] for r in records}),
@@ -181,16 +219,32 @@ def _tune(spec, planned) -> dict[str, Any] | str:
     }
 
 
-def run(trials: int = TRIALS, seeds: int = SEEDS, duration: float = DURATION, tune: bool = True) -> dict[str, Any]:
+def _fastest(rounds: list[dict[str, Any]], mode: str, key: str) -> dict[str, Any]:
+    return min((r[mode] for r in rounds), key=lambda m: m[key])
+
+
+def run(
+    trials: int = TRIALS, seeds: int = SEEDS, duration: float = DURATION, rounds: int = 3, tune: bool = True
+) -> dict[str, Any]:
     from ..study.spec import spec_from_dict
 
     spec = spec_from_dict(_raw(trials, seeds, duration))
     planned = _planned(spec)
-    # warm the numba cache and the imports once, so no mode pays for them
-    run_episode(SwarmScenario(finkens=4), 0, duration=1.0)
-    plain = _plain(spec, planned)
-    one = _tool(spec, 1, planned)
-    two = _tool(spec, 2, planned)
+    _warm()  # the numba cache and the imports once, so no mode pays for them
+    turns = []
+    for _ in range(rounds):
+        turns.append(
+            {
+                "plain": _plain(spec, planned),
+                "study_1cpu": _tool(spec, 1, planned),
+                "study_2cpu": _tool(spec, 2, planned),
+                "two_processes": _two_processes(spec, planned),
+            }
+        )
+    plain = _fastest(turns, "plain", "wall_s")
+    one = _fastest(turns, "study_1cpu", "trials_wall_s")
+    two = _fastest(turns, "study_2cpu", "trials_wall_s")
+    ceiling = _fastest(turns, "two_processes", "wall_s")
     out: dict[str, Any] = {
         "benchmark": "study",
         "trials": trials,
@@ -198,9 +252,8 @@ def run(trials: int = TRIALS, seeds: int = SEEDS, duration: float = DURATION, tu
         "duration_s": duration,
         "finkens": 4,
         "cpu_count": os.cpu_count(),
-        "plain": plain,
-        "study_1cpu": one,
-        "study_2cpu": two,
+        "rounds": turns,
+        "fastest": {"plain": plain, "study_1cpu": one, "study_2cpu": two, "two_processes": ceiling},
     }
     if tune:
         out["tune_1cpu"] = _tune(spec, planned)
@@ -211,6 +264,9 @@ def run(trials: int = TRIALS, seeds: int = SEEDS, duration: float = DURATION, tu
         "study_1cpu_engine_limited_over_plain": round(1 / one["slot_efficiency"], 3),
         "speedup_2cpu_over_1cpu": round(one["trials_wall_s"] / two["trials_wall_s"], 3),
         "engine_limited_speedup_2cpu": round(2 * two["slot_efficiency"] / one["slot_efficiency"], 3),
+        # what two independent processes give on this machine, and the study tool's share of it
+        "two_processes_speedup_over_plain": round(plain["wall_s"] / ceiling["wall_s"], 3),
+        "study_2cpu_over_two_processes": round(two["trials_wall_s"] / ceiling["wall_s"], 3),
     }
     out["targets"] = {
         "study_1cpu_at_most_1.1x_plain": out["ratios"]["study_1cpu_over_plain"] <= 1.1,

@@ -65,7 +65,7 @@ def _study(args) -> dict:
     from ..bench import study
 
     if args.quick:
-        return study.run(trials=12, seeds=3, duration=30.0)
+        return study.run(trials=12, seeds=3, duration=30.0, rounds=1)
     return study.run(seeds=args.seeds or study.SEEDS)
 
 

@@ -11,7 +11,9 @@ What happens to a trial:
 
 * its parameters are checked here first (a cross-leaf rule such as b > a fails the
   trial at once, with its message, without running anything);
-* it runs as one Ray task (:func:`finken.study.trial.run_seeds`) on any node;
+* it runs as one Ray task (:func:`finken.study.trial.run_seeds`) on any node, with
+  one more trial queued behind it per slot (:data:`QUEUE_PER_SLOT`) so that no
+  worker waits for the driver between trials;
   ``max_retries=3`` re-runs it elsewhere when its worker process dies (SIGKILL, a
   lost node), ``retry_exceptions=False`` records a trial that raises as failed with
   its error, once;
@@ -53,6 +55,9 @@ __all__ = ["Cluster", "StudyRunner", "connect", "run_study"]
 JOURNAL = "study.journal"
 #: Seconds between two rewrites of trials.parquet/.csv while a study runs.
 TABLE_EVERY = 5.0
+#: Trials dispatched per slot: one running and one queued behind it, so that a worker
+#: starts its next trial at once instead of idling while the driver records the last one.
+QUEUE_PER_SLOT = 2
 STUDY_NAME = "finken-study"
 
 
@@ -202,13 +207,18 @@ class StudyRunner:
             dynamic_ncols=True,
         )
         self._show_best(bar)
+        # the tables as they stand (empty, or a resumed study's), before the workers are busy:
+        # pyarrow's first table imports pandas, half a second of CPU the workers should not share
+        results.write_tables(self.directory, spec, self.records)
+        self._tables_written = time.monotonic()
 
         def out_of_time() -> bool:
             return spec.time_budget is not None and time.monotonic() - started >= spec.time_budget
 
         try:
             while True:
-                while len(inflight) < self.cluster.slots and self._done() + len(inflight) < spec.trials:
+                depth = self.cluster.slots * QUEUE_PER_SLOT
+                while len(inflight) < depth and self._done() + len(inflight) < spec.trials:
                     if out_of_time():
                         break
                     trial = study.ask(self.distributions)
@@ -267,7 +277,7 @@ class StudyRunner:
             number=trial.number,
             params=dict(trial.params),
             retry_of=trial.user_attrs.get("retry_of"),
-            wall_s=time.time() - dispatched,
+            dispatched=dispatched,
             finished=time.time(),
         )
         if not math.isfinite(record["objective"]):
@@ -285,7 +295,7 @@ class StudyRunner:
     def _finish_failed(self, study, trial, error: str, dispatched: float | None = None) -> None:
         record = self._failure(trial.number, trial.params, error, retry_of=trial.user_attrs.get("retry_of"))
         if dispatched is not None:
-            record["wall_s"] = time.time() - dispatched
+            record["dispatched"] = dispatched
         self._write(record)
         trial.set_user_attr("error", error[:2000])
         study.tell(trial, state=TrialState.FAIL)
@@ -397,6 +407,7 @@ def evaluate(spec: StudySpec, out: dict[str, Any]) -> dict[str, Any]:
             mean, lo, hi, _n = mean_ci([m.get(metric, math.nan) for m in runs["metrics"]], share=share)
             key = f"{also.name}.{metric}"
             means[key], low[key], high[key] = mean, lo, hi
+    # the trial's own time on its worker (a queued trial's wait for the worker is not part of it)
     sim_wall = float(sum(out["episode_wall_s"])) + sum(
         float(sum(run["episode_wall_s"])) for run in out.get("also", {}).values()
     )
@@ -417,6 +428,8 @@ def evaluate(spec: StudySpec, out: dict[str, Any]) -> dict[str, Any]:
         "per_seed": [{name: m.get(name, math.nan) for name in names} for m in per_seed],
         "per_seed_objective": per_seed_objective,
         "sim_wall_s": sim_wall,
+        "wall_s": out["ended"] - out["started"],
+        "started": out["started"],
         "node_id": out["node_id"],
         "node_ip": out["node_ip"],
         "pid": out["pid"],

@@ -27,17 +27,18 @@ def trial_task(
 
     ``companions`` are (name, reference, tree, seeds, duration) of the study's also-runs.
     """
+    started = time.time()
     context = ray.get_runtime_context()
     where = {"node_id": context.get_node_id(), "node_ip": ray.util.get_node_ip_address(), "pid": os.getpid()}
     path = None
     if marker is not None and os.path.isdir(os.path.dirname(marker)):  # the study directory is reachable here
         path = f"{marker}-{os.getpid()}.json"
         with open(path, "w") as file:
-            json.dump({**where, "started": time.time()}, file)
+            json.dump({**where, "started": started}, file)
     try:
         out = {**run_seeds(reference, tree, seeds, duration), **where}
         out["also"] = {name: run_seeds(*rest) for name, *rest in companions}
-        return out
+        return {**out, "started": started, "ended": time.time()}
     finally:
         if path is not None:
             Path(path).unlink(missing_ok=True)
