@@ -35,7 +35,7 @@ from .metrics import ContactEvents, ContactTracker, MetricLog
 from .parameters import to_dict
 from .recording import Recorder
 from .scenario import Controller, Scenario
-from .simulation import Readings, Simulation, State
+from .simulation import Readings, Simulation, State, _build
 
 __all__ = ["Acted", "Episode", "run_episode"]
 
@@ -125,7 +125,7 @@ class Episode:
     def step(self) -> dict[str, float]:
         """One control step and everything around it (the module docs); returns its metrics."""
         sim = self.sim
-        self.acted = Acted(sim.state, sim.sense())
+        self.acted = _build(Acted, state=sim.state, readings=sim.sense())
         sim.step()
         state = sim.state
         self.events = self.contacts.update(sim.contacts(), state.ids, state.positions)

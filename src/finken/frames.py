@@ -126,12 +126,22 @@ def euler_row(q, k, angles, ratios, out):  # pragma: no cover - compiled
     ratios[1, 1, out] = 1 - 2 * (y * y + z * z)
 
 
+#: Radians to degrees (as ``np.degrees``) for pitch, roll, yaw; roll's sign turned with it:
+#: (−x)·c and x·(−c) are the same IEEE product, so one multiply does both, bit for bit
+#: (only a NaN roll — a diverged world — keeps its sign bit).
+_TO_DEGREES = np.array([[180.0 / math.pi], [-180.0 / math.pi], [180.0 / math.pi]])
+
+
 def finish_euler(angles: np.ndarray, ratios: np.ndarray) -> None:
-    """Turn what :func:`euler_row` wrote into pitch, roll, yaw (the rows of ``angles``), in degrees."""
+    """Turn what :func:`euler_row` wrote into pitch, roll, yaw (the rows of ``angles``), in degrees.
+
+    numpy's arcsin and arctan2 (not numba's): on CPUs with AVX-512 numpy uses SVML, whose
+    results differ from libm's in the last bit for about one value in twelve, and the
+    trajectories are numpy's.
+    """
     np.arcsin(angles[0], out=angles[0])
     np.arctan2(ratios[0], ratios[1], out=angles[1:])
-    np.negative(angles[1], out=angles[1])  # roll
-    angles *= 180.0 / math.pi  # as np.degrees
+    np.multiply(angles, _TO_DEGREES, out=angles)
 
 
 @kernel

@@ -289,6 +289,10 @@ class ContactTracker:
 
 
 # -------------------------------------------------------------------- the log
+#: Rows a :class:`MetricLog` keeps as tuples before writing them into its table.
+_BATCH = 256
+
+
 class MetricLog:
     """Named numbers, one row per control step, kept in growing numpy columns.
 
@@ -300,32 +304,46 @@ class MetricLog:
     def __init__(self, capacity: int = 1024) -> None:
         self._capacity = max(int(capacity), 1)
         self._names: tuple[str, ...] = ()
-        self._keys = {}.keys()
         self._table = np.zeros((0, 0))  # one row per step, one column per name
         self._integers: set[str] = set()
         self._size = 0
+        # Rows not yet in the table, as tuples: turned into numbers a batch at a time, which costs
+        # a small part of writing each row into the table as it comes (a 4-finken step is ~50 µs).
+        self._pending: list[tuple] = []
 
-    # A checkpoint pickles the log; a dict's key view does not pickle, the names do.
     def __getstate__(self) -> dict:
-        state = dict(self.__dict__)
-        del state["_keys"]
-        return state
+        self._flush()
+        return dict(self.__dict__)
 
     def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._keys = dict.fromkeys(self._names).keys()
+        state.pop("_keys", None)  # a checkpoint of an older finken
+        self.__dict__.update({"_pending": [], **state})
 
     def append(self, row: dict[str, float]) -> None:
         if not self._names:
-            self._names, self._keys = tuple(row), row.keys()
+            self._names = tuple(row)
             self._table = np.zeros((self._capacity, len(row)))
             self._integers = {name for name, value in row.items() if isinstance(value, (bool, int, np.integer))}
-        elif row.keys() != self._keys:
+        if tuple(row) == self._names:
+            self._pending.append(tuple(row.values()))
+        elif row.keys() == dict.fromkeys(self._names).keys():  # the same names in another order
+            self._pending.append(tuple(row[name] for name in self._names))
+        else:
             raise ValueError(f"a metric row has the keys {list(row)}, the log {list(self._names)}")
-        if self._size == len(self._table):
-            self._table = np.concatenate([self._table, np.zeros_like(self._table)])
-        self._table[self._size] = [row[name] for name in self._names]
         self._size += 1
+        if len(self._pending) >= _BATCH or self._size == 1:  # the first row at once: a bad value fails here
+            self._flush()
+
+    def _flush(self) -> None:
+        """The pending rows into the table (grown by doubling)."""
+        pending = self._pending
+        if not pending:
+            return
+        start = self._size - len(pending)
+        while self._size > len(self._table):
+            self._table = np.concatenate([self._table, np.zeros_like(self._table)])
+        self._table[start : self._size] = pending
+        pending.clear()
 
     def __len__(self) -> int:
         return self._size
@@ -341,6 +359,7 @@ class MetricLog:
         """One column (a read-only view), e.g. ``log["sse"]``."""
         if name not in self._names:
             raise KeyError(f"no column {name!r}; columns: {', '.join(self._names)}")
+        self._flush()
         view = self._table[: self._size, self._names.index(name)]
         view.flags.writeable = False
         return view
@@ -401,25 +420,31 @@ def swarm_row(
     for bit; the nearest neighbours are found once.
     """
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    n = len(positions)
     numbers = np.empty(5)  # height error mean, max; nearest neighbour mean, min; aggregated
-    nearest = np.empty(n)
-    _nearest(positions, nearest)
-    _swarm_numbers(positions, nearest, float(target_height), sensor_range + radius, numbers)
+    _swarm_row_numbers(positions, float(target_height), sensor_range + radius, numbers)
+    height_mean, height_max, nn_mean, nn_min, aggregated = numbers.tolist()
     return {
         "time_s": float(time),
-        "finkens": n,
+        "finkens": len(positions),
         "sse": float(sse),
         "mse": float(mse),
         "new_finken_finken_contacts": events.new_finken_finken,
         "new_finken_wall_contacts": events.new_finken_wall,
         "new_finken_floor_contacts": events.new_finken_floor,
-        "height_error_mean_m": float(numbers[0]),
-        "height_error_max_m": float(numbers[1]),
-        "nn_distance_mean_m": float(numbers[2]),
-        "nn_distance_min_m": float(numbers[3]),
-        "aggregated": int(numbers[4]),
+        "height_error_mean_m": height_mean,
+        "height_error_max_m": height_max,
+        "nn_distance_mean_m": nn_mean,
+        "nn_distance_min_m": nn_min,
+        "aggregated": int(aggregated),
     }
+
+
+@kernel
+def _swarm_row_numbers(p, target, reach, out):  # pragma: no cover - compiled
+    """The nearest neighbours, then :func:`_swarm_numbers`: a step's metrics in one call from Python."""
+    nearest = np.empty(p.shape[0])
+    _nearest(p, nearest)
+    _swarm_numbers(p, nearest, target, reach, out)
 
 
 @small_kernel

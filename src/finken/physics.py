@@ -125,10 +125,9 @@ def _no_time():  # pragma: no cover - compiled
 _NO_TIME = ctypes.CFUNCTYPE(ctypes.c_double)(_no_time.address)
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 #: The warnings with which MuJoCo resets an unstable state (mj_checkPos/Vel/Acc).
-_RESETS = [
-    int(w)
-    for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
-]
+#: A slice of ``mjData.warning.number`` (a view of the counters): the three are neighbours.
+_RESETS = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1)
+assert _RESETS.stop - _RESETS.start == 3 and int(mujoco.mjtWarning.mjWARN_BADQVEL) in range(_RESETS.start, _RESETS.stop)
 _timers_chosen = False
 
 
@@ -336,13 +335,10 @@ class PhysicsWorld:
 
         (Its reset clears the counters and then counts 1, so only 0 → something tells.)
         """
-        warnings = self.data.warning
-        return sum(warnings[w].number for w in _RESETS)
+        return int(self.data.warning.number[_RESETS].sum())
 
     def _clear_resets(self) -> None:
-        warnings = self.data.warning
-        for w in _RESETS:
-            warnings[w].number = 0
+        self.data.warning.number[_RESETS] = 0
 
     def _params(self, substeps: int) -> np.ndarray:
         """What :func:`finken.broadphase.update` needs to know about a step of ``substeps``."""

@@ -46,6 +46,10 @@ def hovering_simulation(count: int, seed: int = 0) -> Simulation:
     return sim
 
 
+#: Steps each workload of :func:`best_seconds_per_step` takes before it is timed.
+WARM_UP = 5
+
+
 def best_seconds_per_step(workloads: dict, steps: int, repeats: int) -> dict:
     """Best time per control step of each workload, measured interleaved.
 
@@ -53,7 +57,7 @@ def best_seconds_per_step(workloads: dict, steps: int, repeats: int) -> dict:
     (A, B, A, B, …) exposes all of them to the same machine load.
     """
     for run_steps in workloads.values():
-        run_steps(5)  # warm up (compilation, caches)
+        run_steps(WARM_UP)  # compilation, caches
     best = dict.fromkeys(workloads, np.inf)
     for _ in range(repeats):
         for name, run_steps in workloads.items():

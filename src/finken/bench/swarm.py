@@ -11,6 +11,10 @@ timed interleaved in one run:
   so the world stays the core's: the difference is the behaviour's own cost;
 * ``flying swarm`` — the behaviour in charge: the finkens move, come closer and
   see more neighbours, so sensing and contacts cost more as well;
+* ``core on the flight`` — the core's full stack flying the flying swarm's recorded
+  commands, no behaviour: the same trajectory, so MuJoCo does the flight's work (the
+  hover is its cheapest case: at rest, exactly balanced, its step costs about two thirds
+  of a moving finken's);
 * ``flying swarm, episode`` — the same through the one episode loop
   (:meth:`finken.episode.Episode.step` with :class:`GridSwarm`, the swarm scenario on
   this grid): the behaviour, the acted state and readings, the contacts by the one
@@ -28,7 +32,7 @@ from ..scenarios.swarm import SwarmScenario
 from ..scene import Scene
 from ..simulation import Simulation
 from ..swarm.behaviour import SwarmBehaviour
-from .core import best_seconds_per_step, full_stack, grid_positions, hovering_simulation, rates, steps_for
+from .core import WARM_UP, best_seconds_per_step, full_stack, grid_positions, hovering_simulation, rates, steps_for
 
 
 class GridSwarm(SwarmScenario):
@@ -64,6 +68,33 @@ def _behaviour_then_hover(behaviour: SwarmBehaviour):
     return controller
 
 
+def flown_commands(count: int, steps: int) -> np.ndarray:
+    """The commands (steps, n, 4) the flying swarm gives in its first ``steps`` steps."""
+    sim = hovering_simulation(count)
+    sim.controller = SwarmBehaviour()
+    flown = np.empty((steps, count, 4))
+    for k in range(steps):
+        sim.step()
+        flown[k] = sim.commands
+    return flown
+
+
+def on_the_flight(count: int, steps: int):
+    """The core's full stack flying recorded commands: each step sets them, steps, reads every sensor."""
+    sim = hovering_simulation(count)
+    flown = flown_commands(count, steps)
+    done = [0]
+
+    def run_steps(k: int) -> None:
+        for _ in range(k):
+            sim.set_command_rows(flown[done[0]])
+            done[0] += 1
+            sim.step()
+            sim.sense()
+
+    return run_steps
+
+
 def measure(count: int, steps: int, repeats: int) -> dict:
     core = hovering_simulation(count)
     computing = hovering_simulation(count)
@@ -72,6 +103,7 @@ def measure(count: int, steps: int, repeats: int) -> dict:
     flying.controller = SwarmBehaviour()
     workloads = {
         "core": full_stack(core),
+        "flight": on_the_flight(count, WARM_UP + repeats * steps),
         "computing": full_stack(computing),
         "flying": full_stack(flying),
         "episode": episode_steps(count),
@@ -88,6 +120,9 @@ def measure(count: int, steps: int, repeats: int) -> dict:
         "flying_swarm_to_core": round(best["flying"] / best["core"], 3),
         "flying_swarm_episode": rates(best["episode"], count, dt),
         "episode_to_core": round(best["episode"] / best["core"], 3),
+        "core_on_the_flight": rates(best["flight"], count, dt),
+        "flight_to_hover": round(best["flight"] / best["core"], 3),
+        "episode_to_core_on_the_flight": round(best["episode"] / best["flight"], 3),
     }
 
 

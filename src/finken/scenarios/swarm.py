@@ -144,6 +144,7 @@ class SwarmScenario(Scenario):
     def begin(self, episode) -> None:
         self._memory = SwarmArrays.empty(np.zeros(0, dtype=np.int64))
         self._found = None
+        self._found_ids = np.zeros(0, dtype=np.int64)
         self._next_add = self.parameters.add_every
         self._placement_failed = False
         self._capped = False  # add_every asked for more finkens in one step than are added
@@ -175,12 +176,20 @@ class SwarmScenario(Scenario):
     # ---------------------------------------------------------------- metrics
     def metrics(self, episode) -> dict[str, float]:
         p, acted, sim = self.parameters, episode.acted, episode.sim
-        state, distances = acted.state, acted.readings.distances
-        self._memory = self._memory.follow(state.ids)
-        self._found, sse_value, mse_value = detect_with_sse(
-            state.pitch, state.roll, distances, self._memory, config_numbers(p)
-        )
-        self._height_error = p.height.value - self._found.height
+        state = acted.state
+        controller = episode.controller
+        if type(controller) is SwarmBehaviour and controller.config is p and sim.controller is controller:
+            # The spec's behaviour flying with these parameters (tune() hands them to both) has just
+            # detected on the acted state what the detection below would find — the same function of
+            # the same inputs and memory: its findings and SSE are the scene's, not computed twice.
+            self._found = controller  # its .detection, when the live view asks (states())
+            sse_value, mse_value = controller.sse_mse
+        else:  # any other controller: the spec's detection, on the scene's own memory
+            self._memory = self._memory.follow(state.ids)
+            self._found, sse_value, mse_value = detect_with_sse(
+                state.pitch, state.roll, acted.readings.distances, self._memory, config_numbers(p)
+            )
+        self._found_ids = state.ids
         return swarm_row(
             sim.time,
             sim.state.positions,
@@ -201,10 +210,13 @@ class SwarmScenario(Scenario):
         sim = episode.sim
         states = np.full(sim.finken_count, SETTLING, dtype=np.uint8)
         found = self._found
-        if found is None or not np.array_equal(self._memory.ids, sim.ids):
+        if isinstance(found, SwarmBehaviour):
+            found = found.detection
+        if found is None or not np.array_equal(self._found_ids, sim.ids):
             return states  # finkens added since the last step: not watched yet
+        height = self.parameters.height
         with np.errstate(invalid="ignore"):
-            stable = np.abs(self._height_error) < self.parameters.height.stability_range
+            stable = np.abs(height.value - found.height) < height.stability_range
         states[stable & ~found.turning] = STABLE
         states[found.turning] = TURNING
         return states

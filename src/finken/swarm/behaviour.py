@@ -501,10 +501,37 @@ class SwarmBehaviour:
     random positions carry over. ``sse`` and ``mse`` of the last step are kept.
     """
 
+    #: The last step's SSE and MSE over the kept side distances (NaN before the first step).
+    sse_mse: tuple[float, float] = (math.nan, math.nan)
+    #: The last step's detection arrays and errors, read by :attr:`detection` and :attr:`errors`.
+    _detection_arrays: tuple | None = None
+    _errors: SwarmErrors | None = None
+
     def __init__(self, config: SwarmConfig | None = None) -> None:
         self.config = config if config is not None else prepare_config()
         self.memory = SwarmArrays.empty(np.zeros(0, dtype=np.int64))
-        self.errors: SwarmErrors | None = None
+
+    @property
+    def errors(self) -> SwarmErrors | None:
+        """The last step's errors of every finken (None before the first step); built when asked for."""
+        if self._errors is None and self._detection_arrays is not None:
+            _kept, yaw, flags, _height, errors = self._detection_arrays
+            self._errors = _build(
+                SwarmErrors, x=errors[0], y=errors[1], z=errors[2], yaw=yaw, yaw_change_required=flags[1]
+            )
+        return self._errors
+
+    @errors.setter
+    def errors(self, value: SwarmErrors | None) -> None:  # a behaviour of one's own sets its errors
+        self._errors = value
+
+    @property
+    def detection(self) -> Detection | None:
+        """What the last step's detection found (None before the first step), as :func:`detect_rows` gives it."""
+        if self._detection_arrays is None:
+            return None
+        kept, yaw, flags, height, _errors = self._detection_arrays
+        return _detection(kept, yaw, flags, height)
 
     def __call__(self, sim) -> None:
         state, distances = sim.state, sim.sense().distances
@@ -515,10 +542,12 @@ class SwarmBehaviour:
         numbers_by_row, commands = np.empty((5, n)), np.empty((n, 4))
         yaw, errors, height = numbers_by_row[0], numbers_by_row[1:4], numbers_by_row[4]
         m, dt = memory, float(sim.control_dt)
-        due = _behave(
+        due, total, count = _behave(
             state.pitch, state.roll, state.yaw, distances, m.wall_counters, m.step, m.detected, m.random_position,
             m.integral, m.previous_error, numbers, dt, kept, yaw, flags, height, errors, commands,
         )  # fmt: skip
+        self.sse_mse = (total, total / count if count else math.nan)
+        self._detection_arrays, self._errors = (kept, yaw, flags, height, errors), None
         if due:  # the draws come between detection and attraction, in row order (see get_errors)
             draws = np.zeros((n, 4))
             draws[flags[2]] = sim.rng.random((due, 4))
@@ -526,7 +555,6 @@ class SwarmBehaviour:
                 distances, kept, flags[2], flags[0], flags[3], height, draws, m.random_position, numbers, errors, yaw,
                 state.yaw, m.integral, m.previous_error, dt, commands,
             )  # fmt: skip
-        self.errors = _build(SwarmErrors, x=errors[0], y=errors[1], z=errors[2], yaw=yaw, yaw_change_required=flags[1])
         sim.set_command_rows(commands)
 
     @property
@@ -547,18 +575,20 @@ def _behave(
     pitch, roll, yaw_now, distances, wall_counters, step, detected, random_position, integral, previous, numbers, dt,
     kept, yaw, flags, height, errors, commands,
 ):  # pragma: no cover - compiled  # fmt: skip
-    """Detection, then — if no finken is due a random position (no draws needed) — attraction and commands.
+    """Detection and its SSE, then — if no finken is due a random position (no draws needed) — attraction
+    and commands.
 
-    Returns how many are due: then the caller draws and calls :func:`_act`.
+    Returns how many are due (then the caller draws and calls :func:`_act`) and the SSE's sum and count.
     """
     due = 0
     for k in range(distances.shape[0]):
         _detect_row(k, pitch, roll, distances, wall_counters, step, detected, numbers, kept, yaw, flags, height)
         due += flags[2, k]
+    total, count = _sse(detected[:, :4], numbers[_DESIRED])
     if due == 0:  # the draws are read for due finkens only: ``commands`` stands in
         _act(distances, kept, flags[2], flags[0], flags[3], height, commands, random_position, numbers, errors, yaw,
              yaw_now, integral, previous, dt, commands)  # fmt: skip
-    return due
+    return due, total, count
 
 
 def _build(cls, **fields):
