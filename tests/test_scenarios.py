@@ -169,3 +169,28 @@ def test_the_landscape_summary_is_json_ready(tmp_path):
                           str(tmp_path))  # fmt: skip
     assert code == 0, err
     assert json.loads((tmp_path / "summary.json").read_text())["scene"] == "landscape"
+
+
+def test_the_swarm_scene_measures_the_same_with_its_own_detection_as_with_the_behaviours():
+    """The swarm scene takes the behaviour's detection and SSE; with any other controller it detects itself."""
+    import numpy as np
+
+    from finken.episode import run_episode
+    from finken.scenarios.swarm import SwarmScenario
+    from finken.swarm.behaviour import SwarmBehaviour
+
+    class SameBehaviour(SwarmBehaviour):  # flies the same, but is not the spec's class: the scene detects itself
+        pass
+
+    class OwnDetection(SwarmScenario):
+        def controller(self):
+            return SameBehaviour(self.parameters)
+
+    for seed in (0, 3):
+        shared = run_episode(SwarmScenario(finkens=5), seed, duration=15.0)
+        own = run_episode(OwnDetection(finkens=5), seed, duration=15.0)
+        assert shared.log.names == own.log.names
+        for name in shared.log.names:
+            assert np.array_equal(shared.log[name], own.log[name], equal_nan=True), name
+        assert np.array_equal(shared.scenario.states(shared), own.scenario.states(own))
+        assert np.isfinite(shared.log["sse"][-10:]).all() and shared.log["sse"][-1] > 0

@@ -55,6 +55,10 @@ __all__ = ["Cluster", "StudyRunner", "connect", "run_study"]
 JOURNAL = "study.journal"
 #: Seconds between two rewrites of trials.parquet/.csv while a study runs.
 TABLE_EVERY = 5.0
+#: The local Ray's shared object store. A trial sends back a few kB, and Ray's default (30 %
+#: of the memory, mapped into every worker) made the same episodes 10-17 % slower in a worker
+#: than in the driver here; with 100 MiB they run as fast as there.
+OBJECT_STORE_BYTES = 100 * 2**20
 #: Trials dispatched per slot: one running and one queued behind it, so that a worker
 #: starts its next trial at once instead of idling while the driver records the last one.
 QUEUE_PER_SLOT = 2
@@ -87,7 +91,13 @@ def connect(address: str | None, cpus: int | None) -> Cluster:
         if address:
             ray.init(address=address, **options)
         else:  # "local": a new Ray of our own, never someone else's `ray start` on this machine
-            ray.init(address="local", num_cpus=cpus or os.cpu_count() or 1, include_dashboard=False, **options)
+            ray.init(
+                address="local",
+                num_cpus=cpus or os.cpu_count() or 1,
+                include_dashboard=False,
+                object_store_memory=OBJECT_STORE_BYTES,
+                **options,
+            )
     except (ConnectionError, RuntimeError, ValueError) as error:
         raise FinkenError(f"cannot start or reach Ray{f' at {address}' if address else ''}: {error}") from None
     resources = ray.cluster_resources()
