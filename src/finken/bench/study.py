@@ -183,7 +183,11 @@ def _tune(spec, planned) -> dict[str, Any] | str:
         return f"skipped: Ray Tune is not installed ({error})"
     load = _load()
     start = time.perf_counter()
-    ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    from ..study.engine import OBJECT_STORE_BYTES
+
+    os.environ.setdefault("RAY_worker_niceness", "0")  # Tune's workers as the study tool's: nice 0, a small store
+    ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False, logging_level="ERROR",
+             object_store_memory=OBJECT_STORE_BYTES)  # fmt: skip
     ready = time.perf_counter()
     # The planned points as a grid over their index: the same episodes as (a)-(c), Tune's cheapest search.
     points = [{"tree": spec.parameters_for(values), "seeds": list(spec.seeds), "duration": spec.duration}
