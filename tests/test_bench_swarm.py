@@ -3,7 +3,7 @@
 import numpy as np
 
 from finken.bench.core import hovering_simulation
-from finken.bench.swarm import flown_commands, measure
+from finken.bench.swarm import flown_commands, measure, mujoco_stages
 from finken.swarm.behaviour import SwarmBehaviour
 
 
@@ -28,3 +28,11 @@ def test_measure_reports_the_ratios_against_the_hover_and_the_flight():
     assert all(value > 0 for value in ms.values())
     for key in ("episode_to_core", "flight_to_hover", "episode_to_core_on_the_flight", "flying_swarm_to_core"):
         assert row[key] > 0
+
+
+def test_mujoco_stages_are_timed_on_the_hover_and_on_the_flight():
+    stages = mujoco_stages(4, steps=40, calls=20)
+    assert set(stages) == {"hover", "flight"}
+    for figures in stages.values():
+        assert set(figures) == {"mj_step", "mj_fwdPosition", "mj_fwdVelocity"}
+        assert all(value > 0 for value in figures.values())

@@ -24,6 +24,8 @@ timed interleaved in one run:
 
 from __future__ import annotations
 
+import time
+
 import mujoco
 import numpy as np
 
@@ -95,6 +97,51 @@ def on_the_flight(count: int, steps: int):
     return run_steps
 
 
+def _stage_us(model, data, saved, function, before=(), calls: int = 5000) -> float:
+    """Best of 3 of ``function``'s mean time (µs) from the saved state, after the stages ``before``."""
+    kind = mujoco.mjtState.mjSTATE_INTEGRATION
+    best = np.inf
+    for _ in range(3):
+        total = 0.0
+        for _ in range(calls):
+            mujoco.mj_setState(model, data, saved, kind)
+            for earlier in before:
+                earlier(model, data)
+            start = time.perf_counter()
+            function(model, data)
+            total += time.perf_counter() - start
+        best = min(best, total / calls)
+    return round(best * 1e6, 3)
+
+
+def mujoco_stages(count: int, steps: int = 300, calls: int = 5000) -> dict:
+    """MuJoCo's step and two of its stages (µs per physics step) from a saved state: hovering, and in flight.
+
+    The same model, no contacts and every finken out of collision detection in both: what
+    differs is only the state MuJoCo computes on (the hover: at rest, exactly balanced).
+    """
+    hover = hovering_simulation(count)
+    hover.step(steps)
+    flight = hovering_simulation(count)
+    for commands in flown_commands(count, steps):
+        flight.set_command_rows(commands)
+        flight.step()
+    kind = mujoco.mjtState.mjSTATE_INTEGRATION
+    out = {}
+    for label, sim in (("hover", hover), ("flight", flight)):
+        model, data = sim.world.model, sim.world.data
+        saved = np.empty(mujoco.mj_stateSize(model, kind))
+        mujoco.mj_getState(model, data, saved, kind)
+        out[label] = {
+            "mj_step": _stage_us(model, data, saved, mujoco.mj_step, calls=calls),
+            "mj_fwdPosition": _stage_us(model, data, saved, mujoco.mj_fwdPosition, calls=calls),
+            "mj_fwdVelocity": _stage_us(
+                model, data, saved, mujoco.mj_fwdVelocity, before=(mujoco.mj_fwdPosition,), calls=calls
+            ),
+        }
+    return out
+
+
 def measure(count: int, steps: int, repeats: int) -> dict:
     core = hovering_simulation(count)
     computing = hovering_simulation(count)
@@ -133,4 +180,6 @@ def run(counts=(4, 100, 1000), quick: bool = False) -> dict:
         "benchmark": "swarm",
         "mujoco": mujoco.__version__,
         "results": [measure(count, steps_for(count, budget), repeats) for count in counts],
+        # why the flight costs more than the hover: MuJoCo's own step on each state
+        f"mujoco_us_per_physics_step_{counts[0]}_finkens": mujoco_stages(counts[0], calls=1000 if quick else 5000),
     }
