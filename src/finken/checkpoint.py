@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from .episode import Episode
-from .errors import FinkenError
+from .errors import UNPICKLING_ERRORS, FinkenError
 from .outputs import write_atomically
 from .version import __version__
 
@@ -130,7 +130,7 @@ def load(directory: str | os.PathLike[str]) -> Episode:
         episode = pickle.loads((directory / PICKLE).read_bytes())
     except FileNotFoundError:
         raise FinkenError(f"checkpoint {directory} has no {PICKLE}") from None
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError) as error:
+    except UNPICKLING_ERRORS as error:
         raise FinkenError(f"checkpoint {directory / PICKLE} is damaged: {error}") from None
     if not isinstance(episode, Episode):
         raise FinkenError(f"checkpoint {directory / PICKLE} does not hold an episode")

@@ -22,7 +22,7 @@ import numpy as np
 from .airframe import Airframe, AttitudeController
 from .checks import INT64_MAX, MAGNITUDE, integer, real, reals, show
 from .compiled import kernel
-from .errors import FinkenError
+from .errors import UNPICKLING_ERRORS, FinkenError
 from .frames import SENSOR_NAMES, euler_row, finish_euler, quat_from_euler
 from .physics import PhysicsWorld
 from .scene import Scene
@@ -606,7 +606,7 @@ class Simulation:
             sim = pickle.loads(Path(path).read_bytes())
         except OSError as error:
             raise FinkenError(f"cannot read simulation {path}: {error.strerror or error}") from None
-        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError) as error:
+        except UNPICKLING_ERRORS as error:
             raise FinkenError(f"{path} is not a saved simulation, or it is damaged: {error}") from None
         if not isinstance(sim, cls):
             raise FinkenError(f"{path} holds a {type(sim).__name__}, not a saved simulation")

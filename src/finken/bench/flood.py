@@ -55,13 +55,6 @@ class _Flood:
         return json.loads(out.strip().splitlines()[-1])
 
 
-def _loop_cpu(view, seconds: float) -> float:
-    thread = _viser_thread(view)
-    cpu0 = _thread_cpu(thread)
-    time.sleep(seconds)
-    return _thread_cpu(thread) - cpu0
-
-
 def _while_flooded(runner, view, kind: str, seconds: float, ids: dict[str, str], rate: float) -> dict[str, Any]:
     """Before and during a flood: the real-time factor, and the CPU time of viser's event loop beyond
     the drawing's (per message sent); the finkens added."""

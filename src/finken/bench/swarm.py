@@ -81,9 +81,9 @@ def flown_commands(count: int, steps: int) -> np.ndarray:
     return flown
 
 
-def on_the_flight(count: int, steps: int):
+def on_the_flight(count: int, steps: int, sim: Simulation | None = None):
     """The core's full stack flying recorded commands: each step sets them, steps, reads every sensor."""
-    sim = hovering_simulation(count)
+    sim = sim if sim is not None else hovering_simulation(count)
     flown = flown_commands(count, steps)
     done = [0]
 
@@ -123,9 +123,7 @@ def mujoco_stages(count: int, steps: int = 300, calls: int = 5000) -> dict:
     hover = hovering_simulation(count)
     hover.step(steps)
     flight = hovering_simulation(count)
-    for commands in flown_commands(count, steps):
-        flight.set_command_rows(commands)
-        flight.step()
+    on_the_flight(count, steps, flight)(steps)
     kind = mujoco.mjtState.mjSTATE_INTEGRATION
     out = {}
     for label, sim in (("hover", hover), ("flight", flight)):

@@ -107,9 +107,11 @@ def _options(p, default_script: Path, texture=None) -> VrepOptions:
 class VrepHooks:
     """What both V-REP scenes add to their scene: the protocol's sensing and cleanup, the status bar."""
 
-    def vrep_sense(self, episode) -> None:
+    def after_step(self, episode) -> None:
+        """The protocol's sensing (what the scripts read in the next step), then the scene's own hook."""
         if isinstance(episode.controller, VrepController):
             episode.controller.sense(episode.sim)
+        super().after_step(episode)
 
     def done(self, episode) -> bool:
         controller = episode.controller
@@ -138,18 +140,21 @@ class VrepHooks:
             line += f" · status bar: {escaped}"
         return line
 
-    def write_vrep_log(self, episode, out: Path) -> list[Path]:
+    def write_outputs(self, episode, out: Path) -> list[Path]:
+        """The scene's outputs and the status bar's log."""
+        written = super().write_outputs(episode, out)
         controller = episode.controller
         if not isinstance(controller, VrepController):
-            return []
+            return written
         path = out / LOG_NAME
         write_atomically(path, lambda target: target.write_text(controller.messages.text(), encoding="utf-8"))
-        return [path]
+        return [*written, path]
 
-    def vrep_report(self, episode) -> list[str]:
+    def report(self, episode) -> list[str]:
+        lines = super().report(episode)
         controller = episode.controller
         if not isinstance(controller, VrepController):
-            return []
+            return lines
         o = controller.options
         scripts = ", ".join(
             f"{what} {Path(path).name}"
@@ -158,7 +163,7 @@ class VrepHooks:
         )
         bar = controller.messages
         last = f"; the last at {bar.last.time:.2f} s from {bar.last.source}: {bar.last.text}" if bar.last else ""
-        return [f"  V-REP scripts ({scripts}): {bar.count} status-bar messages{last}"]
+        return [*lines, f"  V-REP scripts ({scripts}): {bar.count} status-bar messages{last}"]
 
 
 @dataclass(frozen=True)
@@ -185,16 +190,6 @@ class VrepScenario(VrepHooks, SwarmScenario):
 
     def controller(self):
         return VrepController(_options(self.parameters, SWARM_SCRIPT))
-
-    def after_step(self, episode) -> None:
-        self.vrep_sense(episode)
-        super().after_step(episode)
-
-    def write_outputs(self, episode, out: Path) -> list[Path]:
-        return super().write_outputs(episode, out) + self.write_vrep_log(episode, out)
-
-    def report(self, episode) -> list[str]:
-        return super().report(episode) + self.vrep_report(episode)
 
     def tune(self, episode, parameters) -> None:
         self.parameters = parameters
@@ -254,13 +249,3 @@ class VrepLandscapeScenario(VrepHooks, LandscapeScenario):
         sim = Simulation(scene, seed=seed, controller=controller)
         sim.add_finkens(landscape_starts(sim, texture, self.searchers))
         return sim, controller
-
-    def after_step(self, episode) -> None:
-        self.vrep_sense(episode)
-        super().after_step(episode)
-
-    def write_outputs(self, episode, out: Path) -> list[Path]:
-        return super().write_outputs(episode, out) + self.write_vrep_log(episode, out)
-
-    def report(self, episode) -> list[str]:
-        return super().report(episode) + self.vrep_report(episode)

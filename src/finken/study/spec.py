@@ -42,7 +42,7 @@ import math
 import numbers
 import tomllib
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -585,10 +585,3 @@ def _number(table: dict[str, Any], key: str, default: float | None, above: float
     if not _is_number(value) or value <= above:
         raise FinkenError(f"{prefix}{key} = {value!r} must be a number above {above:g}")
     return float(value)
-
-
-def with_trials(spec: StudySpec, trials: int) -> StudySpec:
-    """The same study with another trial budget (``--trials`` on a resume)."""
-    raw = copy.deepcopy(spec.raw)
-    raw["budget"]["trials"] = trials
-    return replace(spec, trials=trials, raw=raw)

@@ -414,11 +414,6 @@ class VrepController:
     def finkens(self) -> dict[int, FinkenModel]:
         return self.objects.finkens
 
-    def commands_of(self, finken: int) -> tuple[float, ...]:
-        """The model parameters pitch, roll, yaw, throttle of one finken (as its script left them)."""
-        model = self.objects.finkens[finken]
-        return tuple(float(v) for v in self._commands[model.index])
-
 
 class _CellView(dict):
     """Cells of :class:`ScriptParameters` that follow the controller's arrays as they grow."""
